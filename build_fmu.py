@@ -4,12 +4,15 @@
     python build_fmu.py [--blades N] [--out dist/RotorBlade.fmu] [--no-check]
 
 1. pythonfmu packs the slave (``rotor_fmu/fmu/rotorblade_slave.py``), the
-   ``rotor_fmu`` package and ``rotorblade_config.json`` (blade count, the
-   building Python's libpython and site-packages) into ``resources/``;
+   ``rotor_fmu`` package and ``rotorblade_config.json`` (blade count; for
+   information the building Python, its libpython and site-packages) into
+   ``resources/``;
 2. the system C compiler builds the FMU's native library
    ``binaries/linux64/RotorBlade.so`` from ``rotor_fmu/fmu/rotorblade_shim.c``;
-   it loads libpython (``$ROTOR_FMU_LIBPYTHON``, else the one recorded here)
-   and pythonfmu's stock library, shipped as
+   it loads libpython (``$ROTOR_FMU_LIBPYTHON``, else the one of the Python
+   running this script, compiled in), starts it as that Python
+   (``$ROTOR_FMU_PYTHON``, else this ``sys.executable``) and loads pythonfmu's
+   stock library, shipped as
    ``binaries/linux64/pythonfmu-export.so``, and forwards the FMI calls to it;
 3. modelDescription.xml is completed: UnitDefinitions and a unit on every
    Real, min/max from the parameter ranges, exact start values,
@@ -106,13 +109,14 @@ def c_string(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def compile_shim(out: Path, libpython: str, cc: str | None = None) -> None:
+def compile_shim(out: Path, libpython: str, python: str, cc: str | None = None) -> None:
     """cc -shared the FMU's native library with the default libpython path compiled in."""
     cc = cc or os.environ.get("CC") or "cc"
     soname = os.path.basename(libpython) if libpython else ""
     with tempfile.TemporaryDirectory(prefix="rotorblade_shim_") as d:
         cfg = Path(d) / "rotorblade_shim_config.h"
         cfg.write_text(f"#define ROTOR_FMU_DEFAULT_LIBPYTHON {c_string(libpython)}\n"
+                       f"#define ROTOR_FMU_DEFAULT_PYTHON {c_string(python)}\n"
                        f"#define ROTOR_FMU_LIBPYTHON_SONAME {c_string(soname)}\n"
                        f"#define ROTOR_FMU_INNER_LIBRARY {c_string(INNER)}\n", encoding="utf-8")
         cmd = [cc, "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-Wall", "-I", d,
@@ -216,8 +220,9 @@ def build(blades: int = 4, out: Path | str = DEFAULT_OUT, check: bool = True, cc
     stock = Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64" / "libpythonfmu-export.so"
     if not stock.is_file():
         raise RuntimeError(f"pythonfmu's linux64 library is missing: {stock}")
-    config = dict(n_blades=blades, python_version="%d.%d" % sys.version_info[:2], libpython=libpython,
-                  site_packages=site_packages(), built_with=sys.executable,
+    python = sys.executable if libpython == find_libpython() else ""
+    config = dict(n_blades=blades, python_version="%d.%d.%d" % sys.version_info[:3], libpython=libpython,
+                  python_executable=python, site_packages=site_packages(),
                   pythonfmu_version=pythonfmu.__version__)
     with tempfile.TemporaryDirectory(prefix="rotorblade_build_") as d:
         d = Path(d)
@@ -230,7 +235,7 @@ def build(blades: int = 4, out: Path | str = DEFAULT_OUT, check: bool = True, cc
                                    needsExecutionTool=False, canHandleVariableCommunicationStepSize=True,
                                    canGetAndSetFMUstate=True, canSerializeFMUstate=True)
         shim = d / f"{MODEL}.so"
-        compile_shim(shim, libpython, cc)
+        compile_shim(shim, libpython, python, cc)
         tmp_out = out.with_name(out.name + ".part")
         with zipfile.ZipFile(raw) as zin, zipfile.ZipFile(tmp_out, "w", zipfile.ZIP_DEFLATED) as zout:
             for item in zin.infolist():

@@ -19,8 +19,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-fmpy = pytest.importorskip("fmpy")
-pytest.importorskip("pythonfmu")
+if os.environ.get("CI"):   # CI must have them: fail loudly instead of skipping
+    import fmpy  # noqa: F401
+    import pythonfmu  # noqa: F401
+else:
+    pytest.importorskip("fmpy")
+    pytest.importorskip("pythonfmu")
 from fmpy import read_model_description  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE  # noqa: E402
@@ -405,8 +409,11 @@ def test_two_instances_interleaved_equal_separate_runs(fmu_dir, md):
 
 # ---------------------------------------------------------------------- C host
 def _host_env():
+    """No LD_PRELOAD, no PYTHON* variables, a PATH without the building Python on it."""
     env = {k: v for k, v in os.environ.items()
-           if k not in ("LD_PRELOAD", "PYTHONPATH", "PYTHONHOME", "ROTOR_FMU_LIBPYTHON")}
+           if k not in ("LD_PRELOAD", "LD_LIBRARY_PATH", "PYTHONPATH", "PYTHONHOME", "ROTOR_FMU_LIBPYTHON",
+                        "ROTOR_FMU_PYTHON")}
+    env["PATH"] = "/usr/bin:/bin"
     return env
 
 

@@ -13,7 +13,10 @@
  *      of the Python that built the FMU (ROTOR_FMU_DEFAULT_LIBPYTHON, compiled
  *      in by build_fmu.py), else the plain soname (ld.so search path);
  *   2. starts the interpreter itself if it is not running (Py_InitializeEx(0),
- *      GIL released; never finalized, see load_inner);
+ *      GIL released; never finalized, see load_inner), with the program name
+ *      $ROTOR_FMU_PYTHON, else the building Python's executable
+ *      (ROTOR_FMU_DEFAULT_PYTHON; see choose_program_name), so that sys.prefix,
+ *      the stdlib and site-packages are those of that Python;
  *   3. dlopen()s pythonfmu-export.so from the directory this shim was loaded
  *      from (found with dladdr) and forwards every fmi2* function to it.
  *
@@ -43,12 +46,17 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
+#include <wchar.h>
 
 #ifdef ROTOR_FMU_SHIM_CONFIG
 #include ROTOR_FMU_SHIM_CONFIG /* defines ROTOR_FMU_DEFAULT_LIBPYTHON */
 #endif
 #ifndef ROTOR_FMU_DEFAULT_LIBPYTHON
 #define ROTOR_FMU_DEFAULT_LIBPYTHON ""
+#endif
+#ifndef ROTOR_FMU_DEFAULT_PYTHON
+#define ROTOR_FMU_DEFAULT_PYTHON ""
 #endif
 #ifndef ROTOR_FMU_LIBPYTHON_SONAME
 #define ROTOR_FMU_LIBPYTHON_SONAME ""
@@ -220,6 +228,54 @@ static void *shim_allocate(size_t n, size_t size) { return calloc(n ? n : 1, siz
 static void shim_free(void *p) { free(p); }
 
 /* ---- loading --------------------------------------------------------------- */
+/* The interpreter derives sys.prefix (stdlib, site-packages, a venv's
+ * pyvenv.cfg) from its program name; left alone it searches PATH for
+ * "python3", which may be another Python than the libpython loaded (e.g.
+ * /usr/bin/python3 with a pyenv libpython: "No module named 'math'").  So name
+ * the executable: $ROTOR_FMU_PYTHON; else, unless $ROTOR_FMU_LIBPYTHON chose
+ * another libpython, the Python that built the FMU; else PREFIX/bin/pythonX.Y
+ * beside the libpython loaded.  PYTHONHOME, if set, still takes precedence. */
+static void choose_program_name(void)
+{
+    static char exe[4096];
+    static wchar_t *wide = NULL; /* Py_SetProgramName keeps the pointer */
+    const char *env = getenv("ROTOR_FMU_PYTHON");
+    const char *lib_env = getenv("ROTOR_FMU_LIBPYTHON");
+    exe[0] = 0;
+    if (env && env[0]) snprintf(exe, sizeof exe, "%s", env);
+    else if (!(lib_env && lib_env[0]) && ROTOR_FMU_DEFAULT_PYTHON[0] && access(ROTOR_FMU_DEFAULT_PYTHON, X_OK) == 0)
+        snprintf(exe, sizeof exe, "%s", ROTOR_FMU_DEFAULT_PYTHON);
+    else {
+        Dl_info info;
+        void *sym = dlsym(RTLD_DEFAULT, "Py_InitializeEx");
+        if (sym && dladdr(sym, &info) && info.dli_fname) {
+            char lib[4096];
+            snprintf(lib, sizeof lib, "%s", info.dli_fname);
+            char *base = strrchr(lib, '/');
+            const char *ver = base ? strstr(base, "libpython") : NULL;
+            if (base && ver) {
+                char version[32] = "";
+                sscanf(ver + strlen("libpython"), "%31[0-9.]", version);
+                size_t n = strlen(version);
+                while (n && version[n - 1] == '.') version[--n] = 0;
+                *base = 0; /* PREFIX/lib */
+                char *up = strrchr(lib, '/');
+                if (up && n) {
+                    *up = 0; /* PREFIX */
+                    snprintf(exe, sizeof exe, "%s/bin/python%s", lib, version);
+                    if (access(exe, X_OK) != 0) exe[0] = 0;
+                }
+            }
+        }
+    }
+    if (!exe[0]) return;
+    wchar_t *(*decode)(const char *, size_t *) = (wchar_t * (*)(const char *, size_t *))dlsym(RTLD_DEFAULT, "Py_DecodeLocale");
+    void (*set_name)(const wchar_t *) = (void (*)(const wchar_t *))dlsym(RTLD_DEFAULT, "Py_SetProgramName");
+    if (!decode || !set_name) return;
+    wide = decode(exe, NULL);
+    if (wide) set_name(wide);
+}
+
 static int load_inner(void)
 {
     pthread_mutex_lock(&load_lock);
@@ -273,6 +329,7 @@ static int load_inner(void)
             return 0;
         }
         if (!is_initialized()) {
+            choose_program_name();
             initialize_ex(0);
             save_thread();
         }

@@ -31,40 +31,16 @@ import json
 import math
 import os
 import struct
-import sys
+
+import numpy as np
+from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability
+from pythonfmu import Integer, Real, String
+from pythonfmu.enums import Fmi2Status
+
+from rotor_fmu.parameters import ParameterError, RotorParameters
+from rotor_fmu.simulation import Inputs, Simulator, StepFailure
 
 CONFIG_FILE = "rotorblade_config.json"
-
-
-def _extend_sys_path() -> None:
-    """Inside an FMU: add the site-packages of the Python that built it (numpy, scipy...).
-
-    Only when the running interpreter has the same major.minor version, and only
-    directories that exist and are not on sys.path yet (appended, so the
-    interpreter's own environment wins).
-    """
-    here = os.path.dirname(os.path.abspath(__file__))
-    try:
-        with open(os.path.join(here, CONFIG_FILE), encoding="utf-8") as f:
-            cfg = json.load(f)
-    except (OSError, ValueError):
-        return
-    if cfg.get("python_version") != "%d.%d" % sys.version_info[:2]:
-        return
-    for p in cfg.get("site_packages", []):
-        if os.path.isdir(p) and p not in sys.path:
-            sys.path.append(p)
-
-
-_extend_sys_path()
-
-import numpy as np  # noqa: E402
-from pythonfmu import Boolean, DefaultExperiment, Fmi2Causality, Fmi2Slave, Fmi2Variability  # noqa: E402
-from pythonfmu import Integer, Real, String  # noqa: E402
-from pythonfmu.enums import Fmi2Status  # noqa: E402
-
-from rotor_fmu.parameters import ParameterError, RotorParameters  # noqa: E402
-from rotor_fmu.simulation import Inputs, Simulator, StepFailure  # noqa: E402
 
 DEFAULT_BLADES = 4
 #: DefaultExperiment: the paper's run, communication step = default max_step
