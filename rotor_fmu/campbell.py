@@ -1,0 +1,128 @@
+"""Campbell diagram: frequencies of the linearised blade against rotor speed.
+
+One blade, hub speed prescribed (beta'' = 0), no gravity and no loads.  At each
+speed the blade is first brought to its steady (centrifugally stretched)
+equilibrium, then the state matrix
+
+    A = [[0, I], [df/dq, df/dq']],   f = M^-1 Q
+
+of the blade coordinates (free hinges and elastic coordinates) is formed by
+complex-step differentiation (exact to round-off) and its eigenvalues give the
+frequencies |Im lambda| (Coriolis coupling included).  Modes are labelled by
+their dominant content: flap (v, phi), lag (w, theta), torsion, axial.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .parameters import RotorParameters
+from .rotor import Inputs, RotorModel
+
+_H = 1e-30
+
+
+def blade_model(p: RotorParameters, omega: float) -> RotorModel:
+    """A one-blade, speed-driven copy of the rotor with the modal basis at ``omega``."""
+    single = p.replace(n_blades=1, drive="speed", gravity=0.0, omega0=float(omega),
+                       modal_reference_speed=float(omega) if np.isnan(p.modal_reference_speed)
+                       else p.modal_reference_speed, phi0=0.0, theta0=0.0,
+                       rotor_inertia=max(p.rotor_inertia, 1.0 + p.mass_per_length * p.radius ** 3))
+    model = RotorModel(single)
+    model.inputs = Inputs()
+    model.beta_acceleration = 0.0
+    return model
+
+
+def steady_state(model: RotorModel, omega: float, iterations: int = 20):
+    """Static equilibrium of the blade coordinates in the frame spinning at ``omega`` (Newton)."""
+    q, v = model.initial_state()
+    v[0] = omega
+    n = model.n_blade
+    for _ in range(iterations):
+        Q = model.blade_terms(0.0, q, v)[1][0, 1:].real
+        if np.max(np.abs(Q)) < 1e-9 * (1 + np.max(np.abs(Q))) or n == 0:
+            break
+        K = _jacobian_q(model, q, v)
+        dq = np.linalg.solve(K, Q)
+        q = q.copy()
+        q[1:] += dq
+        if np.max(np.abs(dq)) < 1e-14:
+            break
+    return q, v
+
+
+def _jacobian_q(model, q, v):
+    n = model.n_blade
+    cols = []
+    for j in range(n):  # set-up, not the right-hand side
+        z = q.astype(complex)
+        z[1 + j] += 1j * _H
+        cols.append(model.blade_terms(0.0, z, v.astype(complex))[1][0, 1:].imag / _H)
+    return -np.array(cols).T
+
+
+def state_matrix(model: RotorModel, q, v):
+    """A (2n, 2n) of the blade coordinates (hub speed held), by complex step of the accelerations."""
+    n = model.n_blade
+    A = np.zeros((2 * n, 2 * n))
+    A[:n, n:] = np.eye(n)
+    for j in range(n):  # linearisation, not the right-hand side
+        for block, base in ((0, q), (1, v)):
+            z = base.astype(complex)
+            z[1 + j] += 1j * _H
+            qq, vv = (z, v.astype(complex)) if block == 0 else (q.astype(complex), z)
+            a = model.solve(0.0, qq, vv)[0]
+            A[n:, block * n + j] = a[1:].imag / _H
+    return A
+
+
+def _labels(model: RotorModel, vectors):
+    """Dominant content of each eigenvector (displacement part)."""
+    names = []
+    hinge = (["flap"] if model.flap_free else []) + (["lag"] if model.lag_free else [])
+    b = model.basis
+    # classify elastic coordinates through the tip and mid-span physical components
+    probe = np.concatenate([b.S[:, 0], b.S[:, 1], b.S[:, 2], b.R[:, 0]], axis=0)  # (4g, n)
+    g = b.x.size
+    for vec in vectors.T:
+        hv = np.abs(vec[:len(hinge)])
+        ev = vec[len(hinge):]
+        comp = np.abs(probe @ ev) if b.n else np.zeros(4 * g)
+        content = {"axial": np.sum(comp[:g] ** 2), "flap": np.sum(comp[g:2 * g] ** 2),
+                   "lag": np.sum(comp[2 * g:3 * g] ** 2), "torsion": np.sum(comp[3 * g:] ** 2)}
+        # hinge rotation phi moves the span like x*phi
+        xs2 = np.sum(b.x ** 2)
+        for name, val in zip(hinge, hv):
+            content[name] += xs2 * val ** 2
+        names.append(max(content, key=content.get))
+    return names
+
+
+def frequencies(p: RotorParameters, omega: float, n_modes: int | None = None):
+    """Frequencies [rad/s] (ascending) and labels of the blade linearised at rotor speed ``omega``."""
+    model = blade_model(p, omega)
+    if model.n_blade == 0:
+        return np.zeros(0), []
+    q, v = steady_state(model, omega)
+    A = state_matrix(model, q, v)
+    lam, vec = np.linalg.eig(A)
+    n = model.n_blade
+    keep = lam.imag >= 0
+    lam, vec = lam[keep], vec[:n, keep]
+    order = np.argsort(np.abs(lam))
+    lam, vec = lam[order], vec[:, order]
+    freq = np.abs(lam)  # undamped natural frequency |lambda|
+    labels = _labels(model, vec)
+    if n_modes is not None:
+        freq, labels = freq[:n_modes], labels[:n_modes]
+    return freq, labels
+
+
+def campbell(p: RotorParameters, speeds, n_modes: int = 6):
+    """Rows (omega, f_1..f_n) [rad/s] and the labels at each speed."""
+    rows, labels = [], []
+    for om in speeds:
+        f, lab = frequencies(p, om, n_modes)
+        rows.append(np.concatenate([[om], f, np.full(n_modes - f.size, np.nan)]))
+        labels.append(lab)
+    return np.array(rows), labels

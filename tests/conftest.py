@@ -1,0 +1,19 @@
+import os
+import sys
+
+import pytest
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "slow: long study; CI runs it only with ROTOR_FMU_SLOW=1")
+
+
+def pytest_collection_modifyitems(config, items):
+    if os.environ.get("ROTOR_FMU_SLOW") == "1":
+        return
+    skip = pytest.mark.skip(reason="slow study: set ROTOR_FMU_SLOW=1")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)
