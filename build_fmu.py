@@ -193,6 +193,40 @@ def complete_model_description(xml: bytes, n_blades: int) -> bytes:
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
 
 
+def variables_markdown(n_blades: int = 4) -> str:
+    """The variable table of docs/fmu.md (per-blade variables folded into blade[k].*)."""
+    from rotor_fmu.fmu.rotorblade_slave import variable_table
+    from rotor_fmu.parameters import RotorParameters
+    meta = {m["name"]: m for m in RotorParameters.describe()}
+
+    def fmt(x):
+        if x is None:
+            return ""
+        if isinstance(x, bool):
+            return str(x).lower()
+        if isinstance(x, float):
+            return f"{x:.6g}"
+        return str(x)
+
+    rows = ["| name | causality | type | unit | start | range | description |",
+            "| --- | --- | --- | --- | --- | --- | --- |"]
+    for v in variable_table(n_blades):
+        name, desc = v.name, v.description
+        if name.startswith("blade["):
+            if not name.startswith("blade[1]."):
+                continue
+            name = "blade[k]." + name.split(".", 1)[1]
+            desc = desc.replace("blade 1", "blade k") + f" (k = 1..{n_blades})"
+        rng = ""
+        if v.min is not None or v.max is not None:
+            m = meta.get(v.name, {})
+            rng = (("(" if m.get("low_open") else "[") + f"{fmt(v.min)}, {fmt(v.max)}"
+                   + (")" if m.get("high_open") else "]"))
+        cells = [f"`{name}`", v.causality, v.type, v.unit or "", fmt(v.start), rng, desc.replace("|", "/")]
+        rows.append("| " + " | ".join(cells) + " |")
+    return "\n".join(rows) + "\n"
+
+
 # ---------------------------------------------------------------------- build
 def stage_package(dest: Path) -> Path:
     """A clean copy of the rotor_fmu package: .py files only."""
@@ -285,7 +319,12 @@ def main(argv=None) -> int:
     ap.add_argument("--cc", default=None, help="C compiler (default $CC or cc)")
     ap.add_argument("--libpython", default=None,
                     help="libpython the FMU loads by default in a C host (default: this Python's)")
+    ap.add_argument("--print-variables", action="store_true",
+                    help="print the variable table (markdown, as in docs/fmu.md) and exit")
     args = ap.parse_args(argv)
+    if args.print_variables:
+        print(variables_markdown(args.blades), end="")
+        return 0
     try:
         path = build(args.blades, args.out, check=not args.no_check, cc=args.cc, libpython=args.libpython)
     except Exception as e:  # noqa: BLE001

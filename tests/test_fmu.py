@@ -472,3 +472,8 @@ def test_fmpy_simulate_command_line(fmu_path, tmp_path):
         sim.do_step(h)
         phi.append(float(sim.outputs()["phi"][0]))
     np.testing.assert_allclose(res["phi"], phi, rtol=1e-9, atol=1e-12)
+
+
+def test_docs_variable_table_is_current():
+    """docs/fmu.md carries the table that build_fmu.py --print-variables prints."""
+    assert build_fmu.variables_markdown(N_BLADES) in (ROOT / "docs" / "fmu.md").read_text(encoding="utf-8")
