@@ -7,7 +7,6 @@ Simulations are short (<= 0.05 s) and mostly use fidelity 'rigid' to stay fast.
 """
 from __future__ import annotations
 
-import ctypes
 import math
 import os
 import shutil
@@ -27,8 +26,7 @@ else:
     pytest.importorskip("pythonfmu")
 from fmpy import read_model_description  # noqa: E402
 from fmpy.fmi1 import FMICallException  # noqa: E402
-from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE  # noqa: E402
-from fmpy.fmi2 import fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE  # noqa: E402
+from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE  # noqa: E402
 
 import build_fmu  # noqa: E402
 from rotor_fmu.parameters import RotorParameters  # noqa: E402
@@ -108,10 +106,10 @@ class Instance:
         def logger(env, instance, status, category, message):
             self.log.append((status, (category or b"").decode(), (message or b"").decode()))
 
-        self._logger = fmi2CallbackLoggerTYPE(logger)  # keep the ctypes callbacks alive
-        self._alloc = fmi2CallbackAllocateMemoryTYPE(ctypes.CDLL(None).calloc)
-        self._free = fmi2CallbackFreeMemoryTYPE(ctypes.CDLL(None).free)
-        cb.logger, cb.allocateMemory, cb.freeMemory = self._logger, self._alloc, self._free
+        self._logger = fmi2CallbackLoggerTYPE(logger)  # keep the ctypes callback alive
+        cb.logger = self._logger
+        cb.allocateMemory = defaultCallbacks.allocateMemory
+        cb.freeMemory = defaultCallbacks.freeMemory
         self._callbacks = cb
         self.fmu.instantiate(callbacks=cb, loggingOn=False)
         self.t = 0.0

@@ -211,6 +211,7 @@ class RotorBlade(Fmi2Slave):
         self._kind = [v.causality for v in self._table]
         self._type = [v.type for v in self._table]
         self._input_vrs = [vr for vr, v in enumerate(self._table) if v.causality == INPUT]
+        self._input_names = [self._table[vr].field for vr in self._input_vrs]
         self._params = {v.name: vr for vr, v in enumerate(self._table) if v.causality == PARAMETER}
         # output refresh plan: scalars, blade-1 aliases, contiguous per-blade blocks
         self._out_scalar, self._out_blade1, self._out_blocks = [], [], []
@@ -391,7 +392,7 @@ class RotorBlade(Fmi2Slave):
                 return False
             v = self._values
             previous = sim.inputs
-            sim.inputs = Inputs(*[v[vr] for vr in self._input_vrs])
+            sim.inputs = Inputs(**dict(zip(self._input_names, [v[vr] for vr in self._input_vrs])))
             try:
                 sim.do_step(step_size)
             except StepFailure as e:
