@@ -246,8 +246,12 @@ def build(blades: int = 4, out: Path | str = DEFAULT_OUT, check: bool = True, cc
     import pythonfmu
     from pythonfmu import FmuBuilder
 
-    from rotor_fmu.parameters import RotorParameters
-    RotorParameters(n_blades=blades)  # the blade count must be valid with the other defaults
+    from rotor_fmu.parameters import ParameterError, RotorParameters
+    try:  # the FMU's start values must be a valid parameter set
+        RotorParameters(n_blades=blades)
+    except ParameterError as e:
+        raise RuntimeError(f"--blades {blades}: the default parameters are invalid with this blade count "
+                           f"({e})") from None
     out = Path(out).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     libpython = find_libpython() if libpython is None else libpython
