@@ -107,7 +107,7 @@ class GeneralizedAlpha(Integrator):
 
     name = "generalized-alpha"
 
-    def __init__(self, system, rho_inf=0.8, newton_tol=1e-10, max_iter=12, **options):
+    def __init__(self, system, rho_inf=0.8, newton_tol=1e-9, max_iter=12, **options):
         super().__init__(system)
         r = float(rho_inf)
         self.am = (2 * r - 1) / (r + 1)
@@ -221,6 +221,7 @@ class GeneralizedAlpha(Integrator):
         a1 = a_n.copy()
         scale = 1.0 + np.max(np.abs(a_n))
         last = None
+        previous = np.inf
         for it in range(self.max_iter):
             ab1 = ((1 - af) * a1 + af * a_n - am * ab_n) / (1 - am)
             q1 = q_pred + h * h * b * ab1
@@ -232,7 +233,11 @@ class GeneralizedAlpha(Integrator):
             last = (q1, v1)
             da = scipy.linalg.lu_solve(self.lu, res, check_finite=False)
             a1 = a1 - da
-            if np.max(np.abs(da)) <= self.newton_tol * scale:
+            size = np.max(np.abs(da))
+            # converged, or stagnating at round-off level (stiff FE: the residual is noisy)
+            stagnant = it >= 2 and size > 0.5 * previous and size <= 1e3 * self.newton_tol * scale
+            previous = size
+            if size <= self.newton_tol * scale or stagnant:
                 # slow convergence: the iteration matrix is out of date, refresh next step
                 self._stale = it >= 4
                 ab1 = ((1 - af) * a1 + af * a_n - am * ab_n) / (1 - am)

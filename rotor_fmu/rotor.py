@@ -49,6 +49,20 @@ def cross(a, b):
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
+_LEVI_CIVITA = np.zeros((3, 3, 3))
+_LEVI_CIVITA[0, 1, 2] = _LEVI_CIVITA[1, 2, 0] = _LEVI_CIVITA[2, 0, 1] = 1.0
+_LEVI_CIVITA[0, 2, 1] = _LEVI_CIVITA[2, 1, 0] = _LEVI_CIVITA[1, 0, 2] = -1.0
+
+
+# vecs @ _SKEW_MAP, reshaped to (..., 3, 3), gives the skew matrices of the rows of vecs
+_SKEW_MAP = np.einsum("ijk->jik", _LEVI_CIVITA).reshape(3, 9)
+
+
+def skew(c):
+    """Skew matrices (..., 3, 3) with skew(c) @ s = c x s."""
+    return np.einsum("...j,ijk->...ik", c, _LEVI_CIVITA)
+
+
 def cross_ey(s):
     """e_y x s = (s_z, 0, -s_x)."""
     return np.stack([s[..., 2], np.zeros_like(s[..., 0]), -s[..., 0]], axis=-1)
@@ -114,6 +128,14 @@ class RotorModel:
         self._wR = np.einsum("g,gan->an", b.weight, b.R)          # int R dx (3, n)
         self._RJR = np.einsum("g,a,gai,gaj->ij", b.weight, self.J_section, b.R, b.R)
         self._wsum = b.weight.sum()
+        self._has_rotary = bool(np.any(self.J_section > 0))
+        self._sqrt_mass = np.sqrt(self.mass)
+        g = b.x.size
+        self._S2T = np.ascontiguousarray(b.S.reshape(g * 3, b.n).T)      # s = eta @ S2T
+        self._H2T = np.ascontiguousarray(b.H.reshape(g * b.n, b.n).T)    # H eta = eta @ H2T
+        self._hrows = [0] + ([1] if self.flap_free else []) + ([2] if self.lag_free else [])
+        # rows of the kinematics' vecs holding the hinge-like columns e^_y, e^_z, e_y
+        self._lrows = [r + 1 for r in self._hrows]
 
     # ------------------------------------------------------------------ layout
     def split(self, q):
@@ -171,117 +193,135 @@ class RotorModel:
     def kinematics(self, q, v):
         """Point kinematics of every blade at every Gauss point, in the hinged frames.
 
+        With omega = beta' e^_y + Omega the angular velocity of B and
+        omega'_c = beta' e^_y' + phi' e^_z' its convective rate (e^_y' = -Omega x e^_y,
+        e^_z' = -theta' e_y x e^_z), the point velocity and acceleration at q'' = 0 are
+
+            v   = omega x s + s' - beta' r e^_z
+            a_c = omega'_c x s + omega x (omega x s) + 2 omega x s' + s''_c - beta'^2 r e^_x
+
+        with s''_c = -e_x eta'^T H eta' (model.md s.3).  Cross products with per-blade
+        vectors are 3x3 skew matrices applied to all Gauss points in one matmul.
+
         Returns a dict with L (nb, g, 3, nc) partial velocities (nc = 1 + n_blade,
-        column 0 = beta), a_c (nb, g, 3) acceleration at q'' = 0, vel (nb, g, 3),
-        s, rho = r e^_x + s (nb, g, 3), the frame vectors, the rotary-inertia
-        terms and the split coordinates.
+        column 0 = beta), a_c, vel, s (nb, g, 3), the frame vectors and rates.
         """
         b = self.basis
+        nb, g, n = self.n_blades, b.x.size, b.n
         beta, phi, theta, eta = self.split(q)
         betad, phid, thetad, etad = self.split_rates(v)
         cph, sph, cth, sth = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
-        zero = np.zeros_like(cph)
-        ey = np.stack([cth * sph, cph, sth * sph], axis=-1)          # (nb, 3)
-        ex = np.stack([cth * cph, -sph, sth * cph], axis=-1)
-        ez = np.stack([-sth, zero, cth], axis=-1)
+        dtype = np.result_type(q, v)
+        # rows of vecs: e^_x, e^_y, e^_z, e_y, omega, omega'_c  (nb, 6, 3)
+        vecs = np.zeros((nb, 6, 3), dtype=dtype)
+        vecs[:, 0, 0], vecs[:, 0, 1], vecs[:, 0, 2] = cth * cph, -sph, sth * cph
+        vecs[:, 1, 0], vecs[:, 1, 1], vecs[:, 1, 2] = cth * sph, cph, sth * sph
+        vecs[:, 2, 0], vecs[:, 2, 2] = -sth, cth
+        vecs[:, 3, 1] = 1.0
+        ex, ey, ez = vecs[:, 0], vecs[:, 1], vecs[:, 2]
+        Omega = phid[:, None] * ez
+        Omega[:, 1] += thetad
+        vecs[:, 4] = betad * ey + Omega
+        omega = vecs[:, 4]
+        ey_dot = -cross(Omega, ey)
+        ez_dot = np.zeros_like(ez)                       # -theta' e_y x e^_z
+        ez_dot[:, 0], ez_dot[:, 2] = -thetad * ez[:, 2], thetad * ez[:, 0]
+        vecs[:, 5] = betad * ey_dot + phid[:, None] * ez_dot
+        X = (vecs @ _SKEW_MAP).reshape(nb, 6, 3, 3)      # skew matrices of every row
+        W = X[:, 4]
 
-        Heta = np.einsum("gnm,bm->bgn", b.H, eta)                   # (nb, g, n)
-        Hetad = np.einsum("gnm,bm->bgn", b.H, etad)
-        s = np.einsum("gan,bn->bga", b.S, eta)
-        s[..., 0] += b.x - 0.5 * np.einsum("bgn,bn->bg", Heta, eta)
-        J = np.broadcast_to(b.S, (self.n_blades,) + b.S.shape).astype(s.dtype)
-        J[..., 0, :] -= Heta
-        sd = np.einsum("bgan,bn->bga", J, etad)
-        sdd_c = np.zeros_like(s)
-        sdd_c[..., 0] = -np.einsum("bgn,bn->bg", Hetad, etad)
+        Heta = (eta @ self._H2T).reshape(nb, g, n)
+        Hetad = (etad @ self._H2T).reshape(nb, g, n)
+        s = (eta @ self._S2T).reshape(nb, g, 3)
+        s[..., 0] += b.x - 0.5 * (Heta @ eta[:, :, None])[..., 0]
+        sd = (etad @ self._S2T).reshape(nb, g, 3)
+        sd[..., 0] -= (Heta @ etad[:, :, None])[..., 0]
 
         r = self.p.hub_radius
-        rho = r * ex[:, None, :] + s
-        L_beta = cross(ey[:, None, :], rho)
-        L_phi = cross(ez[:, None, :], s)
-        L_theta = cross_ey(s)
-        L = self._columns((L_beta, L_phi, L_theta), J)
+        nh1 = 1 + self.n_hinge
+        L = np.empty((nb, g, 3, nh1 + n), dtype=s.dtype)
+        Y = np.swapaxes(X[:, self._lrows], 1, 3).reshape(nb, 3, 3 * nh1)   # Y[b, j, (i, k)]
+        L[..., :nh1] = (s @ Y).reshape(nb, g, 3, nh1)
+        L[..., 0] -= r * ez[:, None, :]               # e^_y x r e^_x = -r e^_z
+        L[..., nh1:] = b.S
+        L[..., 0, nh1:] -= Heta                       # J = S - e_x (H eta)^T
 
-        Omega = phid[:, None] * ez + thetad[:, None] * _EY          # B relative to hub
-        omega = betad * ey + Omega                                   # B absolute
-        ey_dot = -cross(Omega, ey)
-        ex_dot = -cross(Omega, ex)
-        ez_dot = -thetad[:, None] * cross_ey(ez)
-        Omegad_c = phid[:, None] * ez_dot
-        vel = betad * L_beta + cross(Omega[:, None, :], s) + sd
-        a_c = (betad * (cross(ey_dot[:, None, :], rho) + cross(ey[:, None, :], r * ex_dot[:, None, :] + sd))
-               + cross(Omegad_c[:, None, :], s) + cross(Omega[:, None, :], sd) + sdd_c
-               + cross(omega[:, None, :], vel))
+        Wt = np.swapaxes(W, 1, 2)
+        vel = s @ Wt + sd - (betad * r) * ez[:, None, :]
+        A1 = X[:, 5] + W @ W
+        a_c = s @ np.swapaxes(A1, 1, 2) + 2.0 * (sd @ Wt)
+        a_c[..., 0] -= (Hetad @ etad[:, :, None])[..., 0]
+        a_c -= (betad * betad * r) * ex[:, None, :]
         return dict(beta=beta, phi=phi, theta=theta, eta=eta, betad=betad, phid=phid,
-                    thetad=thetad, etad=etad, ey=ey, ex=ex, ez=ez, s=s, rho=rho, L=L,
-                    vel=vel, a_c=a_c, omega=omega, ey_dot=ey_dot, ez_dot=ez_dot)
+                    thetad=thetad, etad=etad, ey=ey, ex=ex, ez=ez, s=s, L=L, vel=vel, a_c=a_c,
+                    omega=omega, omegad_c=vecs[:, 5], ey_dot=ey_dot, ez_dot=ez_dot, vecs=vecs)
 
     def _rotary(self, k):
-        """Section rotary inertia: mass block, convective vector, and omega_s.
+        """Section rotary inertia: mass blocks and convective vector (hinge rows, eta rows).
 
-        T_r = 1/2 int omega_s^T J omega_s dx, omega_s = G q' = beta' e^_y + phi' e^_z
+        T_r = 1/2 int omega_s^T J omega_s dx with omega_s = G q' = beta' e^_y + phi' e^_z
         + theta' e_y + R eta'.  Lagrange gives M_r = int G^T J G and
-        Q_r = -int G^T J G' q' - int G'^T J omega_s + int (d omega_s/dq)^T J omega_s.
+        Q_r = -int G^T J G' q' - int G'^T J omega_s + int (d omega_s/dq)^T J omega_s,
+        where G' q' = omega'_c, d e^_y/dphi = e^_x, d e^_y/dtheta = -e_y x e^_y and
+        d e^_z/dtheta = -e_y x e^_z.  The hinge columns of G do not vary along the span,
+        so only the span integrals W = int dx and int R dx enter.
         """
-        b, Jd = self.basis, self.J_section
-        nb = self.n_blades
-        ey, ez, betad, phid = k["ey"], k["ez"], k["betad"], k["phid"]
-        ey_b = np.broadcast_to(_EY, ey.shape)
-        # hinge-like columns are constant along the span
-        Ghat = self._columns((ey, ez, ey_b), np.zeros((nb, 3, 0), dtype=ey.dtype))  # (nb, 3, 1+nh)
-        W = self._wsum
-        JG = Jd[None, :, None] * Ghat
-        M_hh = W * np.einsum("bai,baj->bij", Ghat, JG)
-        M_he = np.einsum("bai,an->bin", JG, self._wR)                 # (nb, 1+nh, n)
-        top = np.concatenate([M_hh, M_he], axis=-1)
-        bottom = np.concatenate([np.swapaxes(M_he, 1, 2),
-                                 np.broadcast_to(self._RJR, (nb,) + self._RJR.shape)], axis=-1)
-        M_r = np.concatenate([top, bottom], axis=-2)
-        # int J omega_s dx (nb, 3)
-        Jw = Jd * (W * k["omega"] + np.einsum("an,bn->ba", self._wR, k["etad"]))
-        Gdot_qd = betad * k["ey_dot"] + phid[:, None] * k["ez_dot"]        # (nb, 3)
-        JGdq = Jd * Gdot_qd * W                                            # int J G' q' dx
-        Q_r = -np.concatenate([np.einsum("bai,ba->bi", Ghat, JGdq),
-                               np.einsum("an,ba->bn", self._wR, Jd * Gdot_qd)], axis=-1)
-        zeros = np.zeros_like(k["phid"])
-        # G'^T J omega_s: only the beta (e^_y') and phi (e^_z') columns move
-        dcol = (np.einsum("ba,ba->b", k["ey_dot"], Jw), np.einsum("ba,ba->b", k["ez_dot"], Jw), zeros)
-        # (d omega_s / dq)^T J omega_s: d e^_y/dphi = e^_x, d e^_y/dtheta = -e_y x e^_y, d e^_z/dtheta = -e_y x e^_z
-        dw_dphi = betad * k["ex"]
-        dw_dtheta = -betad * cross_ey(ey) - phid[:, None] * cross_ey(ez)
-        pcol = (zeros, np.einsum("ba,ba->b", dw_dphi, Jw), np.einsum("ba,ba->b", dw_dtheta, Jw))
-        n = self.n_elastic
-        Q_r = Q_r + self._columns(tuple(pc - dc for pc, dc in zip(pcol, dcol)),
-                                  np.zeros((nb, n), dtype=Jw.dtype))
-        return M_r, Q_r
+        Jd, W = self.J_section, self._wsum
+        betad, phid = k["betad"], k["phid"]
+        Gh = k["vecs"][:, self._lrows]                       # (nb, nh1, 3)
+        JG = Gh * Jd
+        M_hh = W * (JG @ np.swapaxes(Gh, 1, 2))
+        M_he = JG @ self._wR
+        Jw = Jd * (W * k["omega"] + k["etad"] @ self._wR.T)   # int J omega_s dx
+        Z = np.stack([-k["ey_dot"],
+                      betad * k["ex"] - k["ez_dot"],
+                      -betad * cross_ey(k["ey"]) - phid[:, None] * cross_ey(k["ez"])], axis=1)
+        Jwd = Jd * k["omegad_c"]
+        Q_h = (Z[:, self._hrows] @ Jw[..., None])[..., 0] - W * (Gh @ Jwd[..., None])[..., 0]
+        Q_e = -(Jwd @ self._wR)
+        return M_hh, M_he, Q_h, Q_e
 
     # ---------------------------------------------------------------- dynamics
-    def blade_terms(self, t, q, v, want_loads=False):
-        """Per-blade mass blocks M_loc (nb, nc, nc) and forces Q_loc (nb, nc); column 0 = beta."""
+    def blade_terms(self, t, q, v):
+        """Per-blade mass blocks M_loc (nb, nc, nc) and forces Q_loc (nb, nc); column 0 = beta.
+
+        M = sum_g m_g L^T L (eq. 8-9); Q = sum_g L^T (F_ext - m_g a_c) + elastic, hinge and
+        rotary terms.  Also returns the kinematics and the aerodynamic power.
+        """
         p, b = self.p, self.basis
         k = self.kinematics(q, v)
         L = k["L"]
-        m = self.mass
-        M_loc = np.einsum("g,bgai,bgaj->bij", m, L, L)
-        M_r, Q_r = self._rotary(k)
-        M_loc = M_loc + M_r
-        # external point forces: gravity along -Y and aerodynamic lift (+Y) / drag (+z_hub,
-        # against the rotation); hub +z expressed in B is e^_z.
+        nb, g, nc = L.shape[0], L.shape[1], L.shape[3]
+        nh1 = 1 + self.n_hinge
+        Lm = (L * self._sqrt_mass[None, :, None, None]).reshape(nb, 3 * g, nc)
+        M_loc = np.swapaxes(Lm, 1, 2) @ Lm
+        # external point forces: gravity along -Y and aerodynamic lift (+Y) / drag (hub +z,
+        # against the rotation); the hub's Y and z in B are e^_y and e^_z.
         u = self.inputs
         psi = k["beta"] + self.azimuth_offset
         lift = u.aero_lift + u.aero_lift_cos * np.cos(psi) + u.aero_lift_sin * np.sin(psi)
-        F_aero_dir = lift[:, None] * k["ey"] + u.aero_drag * k["ez"]          # (nb, 3)
-        F_aero = self.aero_w[None, :, None] * F_aero_dir[:, None, :]
-        F_point = F_aero - p.gravity * m[None, :, None] * k["ey"][:, None, :]
-        Q_loc = np.einsum("bgai,bga->bi", L, F_point - m[None, :, None] * k["a_c"]) + Q_r
-        # hinge springs/dampers and blade elasticity
-        eta, etad = k["eta"], k["etad"]
-        Q_el = -eta @ b.K.T - etad @ b.D.T
-        hinge = (np.zeros_like(k["phi"]), -p.k_flap * k["phi"] - p.d_flap * k["phid"],
-                 -p.k_lag * k["theta"] - p.d_lag * k["thetad"])
-        Q_loc = Q_loc + self._columns(hinge, Q_el)
-        aero_power = np.einsum("bga,bga->", F_aero, k["vel"])
-        k.update(F_point=F_point, F_aero=F_aero)
+        F_dir = lift[:, None] * k["ey"] + u.aero_drag * k["ez"]             # (nb, 3)
+        F_ext = (self.aero_w[None, :, None] * F_dir[:, None, :]
+                 - (p.gravity * self.mass)[None, :, None] * k["ey"][:, None, :])
+        F_tot = F_ext - self.mass[None, :, None] * k["a_c"]
+        Q_loc = (np.swapaxes(L.reshape(nb, 3 * g, nc), 1, 2) @ F_tot.reshape(nb, 3 * g, 1))[..., 0]
+        if self._has_rotary:
+            M_hh, M_he, Q_h, Q_e = self._rotary(k)
+            M_loc[:, :nh1, :nh1] += M_hh
+            M_loc[:, :nh1, nh1:] += M_he
+            M_loc[:, nh1:, :nh1] += np.swapaxes(M_he, 1, 2)
+            M_loc[:, nh1:, nh1:] += self._RJR
+            Q_loc[:, :nh1] += Q_h
+            Q_loc[:, nh1:] += Q_e
+        Q_loc[:, nh1:] -= k["eta"] @ b.K.T + k["etad"] @ b.D.T
+        j = 1
+        if self.flap_free:
+            Q_loc[:, j] -= p.k_flap * k["phi"] + p.d_flap * k["phid"]
+            j += 1
+        if self.lag_free:
+            Q_loc[:, j] -= p.k_lag * k["theta"] + p.d_lag * k["thetad"]
+        aero_power = np.sum(F_dir * (self.aero_w @ k["vel"]))
+        k.update(F_ext=F_ext, F_tot=F_tot, M_loc=M_loc)
         return M_loc, Q_loc, k, aero_power
 
     def solve(self, t, q, v, full=False):
@@ -318,9 +358,9 @@ class RotorModel:
             torque = m_bb * betadd + np.einsum("bi,bi->", m_k, a_k) - Q_beta
         a = np.concatenate([np.atleast_1d(betadd), a_k.ravel()])
         p_in = torque * betad + aero_power
-        _, phid, thetad, etad = self.split_rates(v)
-        p_damp = (p.d_shaft * betad ** 2 + p.d_flap * np.sum(phid ** 2) + p.d_lag * np.sum(thetad ** 2)
-                  + np.einsum("bi,ij,bj->", etad, self.basis.D, etad))
+        phid, thetad, etad = k["phid"], k["thetad"], k["etad"]
+        p_damp = (p.d_shaft * betad ** 2 + p.d_flap * (phid @ phid) + p.d_lag * (thetad @ thetad)
+                  + np.sum((etad @ self.basis.D) * etad))
         powers = np.array([p_in, p_damp])
         if full:
             k.update(M_loc=M_loc, Q_loc=Q_loc, a=a, hub_torque=torque)
@@ -351,7 +391,10 @@ class RotorModel:
     def quadratic_velocity_vector(self, q, v):
         """Q_v (n_q,) in the virtual-power form -sum m L^T a_c (plus rotary inertia)."""
         k = self.kinematics(q, v)
-        Qv = -np.einsum("g,bgai,bga->bi", self.mass, k["L"], k["a_c"]) + self._rotary(k)[1]
+        Qv = -np.einsum("g,bgai,bga->bi", self.mass, k["L"], k["a_c"])
+        if self._has_rotary:
+            _, _, Q_h, Q_e = self._rotary(k)
+            Qv = Qv + np.concatenate([Q_h, Q_e], axis=1)
         return np.concatenate([[Qv[:, 0].sum()], Qv[:, 1:].ravel()])
 
     def blade_matrices(self, omega):
@@ -381,21 +424,27 @@ class RotorModel:
         return 0.5 * (M + M.T), 0.5 * (K + K.T)
 
     # ----------------------------------------------------------------- outputs
-    def energy(self, q, v):
-        """Total energy T + V_elastic + V_hinge springs + V_gravity [J]."""
+    def energy(self, q, v, terms=None):
+        """Total energy T + V_elastic + V_hinge springs + V_gravity [J].
+
+        T = 1/2 q'^T M q' from the per-blade blocks (``terms`` = the output of
+        :meth:`blade_terms` at (q, q') when already at hand).
+        """
         p = self.p
-        M = self.mass_matrix(q)
-        T = 0.5 * v @ M @ v
-        k = self.kinematics(q, v)
+        M_loc, _, k, _ = terms if terms is not None else self.blade_terms(0.0, q, v)
+        betad = k["betad"]
+        v_loc = np.concatenate([np.full((self.n_blades, 1), betad),
+                                v[1:].reshape(self.n_blades, self.n_blade)], axis=1)
+        T = 0.5 * self.hub_inertia * betad ** 2 + 0.5 * np.einsum("bi,bij,bj->", v_loc, M_loc, v_loc)
         V_el = 0.5 * np.einsum("bi,ij,bj->", k["eta"], self.basis.K, k["eta"])
         V_spring = 0.0
         if self.flap_free:
             V_spring += 0.5 * p.k_flap * np.sum(k["phi"] ** 2)
         if self.lag_free:
             V_spring += 0.5 * p.k_lag * np.sum(k["theta"] ** 2)
-        height = np.einsum("bga,ba->bg", k["rho"], k["ey"])
+        height = np.einsum("bga,ba->bg", k["s"], k["ey"]) + p.hub_radius * np.sum(k["ex"] * k["ey"], -1)[:, None]
         V_grav = p.gravity * np.einsum("g,bg->", self.mass, height)
-        return float(T + V_el + V_spring + V_grav)
+        return float(np.real(T + V_el + V_spring + V_grav))
 
     def outputs(self, t, q, v):
         """Public outputs; signs: phi up, theta and z quantities positive in the direction of rotation.
@@ -404,30 +453,26 @@ class RotorModel:
         rotation), while the elastic lag coordinate w points against the rotation, so
         the lag tip outputs are -w and -w'.  Root loads: the blade's force on the hub and
         the moment about the hinge point, in the hinged frame, by force summation
-        (sum of external minus inertial forces, with section rotary inertia).
+        (external minus inertial forces, with the section rotary inertia).
         """
         a, powers, k = self.solve(t, q, v, full=True)
         b = self.basis
+        nb = self.n_blades
         eta = k["eta"]
         tip = eta @ b.tip.T                 # (nb, 3): u, v, w
         slopes = eta @ b.tip_slopes.T       # (nb, 2): v', w'
-        qdd_loc = np.concatenate([np.full((self.n_blades, 1), a[0]),
-                                  a[1:].reshape(self.n_blades, self.n_blade)], axis=1)
-        acc = np.einsum("bgai,bi->bga", k["L"], qdd_loc) + k["a_c"]
-        F_net = k["F_point"] - self.mass[None, :, None] * acc
+        qdd_loc = np.concatenate([np.full((nb, 1), a[0]), a[1:].reshape(nb, self.n_blade)], axis=1)
+        F_net = k["F_tot"] - self.mass[None, :, None] * np.einsum("bgai,bi->bga", k["L"], qdd_loc)
         force = F_net.sum(axis=1)
         moment = cross(k["s"], F_net).sum(axis=1)
-        # rotary inertia moment -int (J omega_s' + omega x J omega_s), omega_s' = G q'' + G' q'
-        nb = self.n_blades
-        ey_b = np.broadcast_to(_EY, k["ey"].shape)
-        Ghat = self._columns((k["ey"], k["ez"], ey_b), np.zeros((nb, 3, 0)))
-        hinge_dd = qdd_loc[:, :Ghat.shape[-1]]
-        eta_dd = qdd_loc[:, Ghat.shape[-1]:]
-        wdot = (self._wsum * (np.einsum("bai,bi->ba", Ghat, hinge_dd)
-                              + k["betad"] * k["ey_dot"] + k["phid"][:, None] * k["ez_dot"])
-                + eta_dd @ self._wR.T)
-        Jw = self.J_section * (self._wsum * k["omega"] + k["etad"] @ self._wR.T)
-        moment = moment - self.J_section * wdot - cross(k["omega"], Jw)
+        if self._has_rotary:
+            # -int (J omega_s' + omega x J omega_s), omega_s' = G q'' + omega'_c + R eta''
+            nh1 = 1 + self.n_hinge
+            Gh = k["vecs"][:, self._lrows]
+            wdot = (self._wsum * (np.einsum("bia,bi->ba", Gh, qdd_loc[:, :nh1]) + k["omegad_c"])
+                    + qdd_loc[:, nh1:] @ self._wR.T)
+            Jw = self.J_section * (self._wsum * k["omega"] + k["etad"] @ self._wR.T)
+            moment = moment - self.J_section * wdot - cross(k["omega"], Jw)
         return dict(
             beta=float(k["beta"]), beta_dot=float(k["betad"]),
             phi=np.array(k["phi"], float), theta=np.array(k["theta"], float),
@@ -435,4 +480,5 @@ class RotorModel:
             tip_slope_y=slopes[:, 0].copy(), tip_slope_z=-slopes[:, 1],
             root_force_y=force[:, 1].copy(), root_moment_flap=moment[:, 2].copy(),
             root_moment_lag=moment[:, 1].copy(),
-            hub_torque=float(k["hub_torque"]), energy=self.energy(q, v))
+            hub_torque=float(k["hub_torque"]),
+            energy=self.energy(q, v, (k["M_loc"], None, k, None)))
