@@ -144,6 +144,11 @@ def modal_basis(p) -> BladeBasis:
         keep = np.sort(np.argsort(hinge_share)[:p.n_modes])
         modes, lam = modes[:, keep], lam[keep]
     phi = modes[nh:]
+    if p.static_correction:
+        phi = np.hstack([phi, _static_corrections(model, K, nh)])
+        # orthonormal basis of the span (drops a correction already inside it)
+        U, sv, _ = np.linalg.svd(phi / np.linalg.norm(phi, axis=0), full_matrices=False)
+        phi = U[:, sv > 1e-8 * sv[0]]
     # re-orient inside the span: orthonormal in the elastic mass, ordered by the
     # clamped-frequency of each direction (well-conditioned modal mass)
     M_ee, K_ee = M[nh:, nh:], K[nh:, nh:]
@@ -152,8 +157,27 @@ def modal_basis(p) -> BladeBasis:
     tipvec = np.vstack([fe.tip, fe.tip_slopes]) @ phi
     sign = np.sign(tipvec[np.argmax(np.abs(tipvec), axis=0), np.arange(phi.shape[1])])
     phi = phi * np.where(sign == 0, 1.0, sign)
-    labels = tuple(f"mode{i + 1}" for i in range(p.n_modes))
+    labels = tuple(f"mode{i + 1}" for i in range(phi.shape[1]))
     return fe.project(phi, labels, frequencies=np.sqrt(np.abs(lam)) * np.sign(lam))
+
+
+def _static_corrections(model, K, nh):
+    """Elastic part of the static response of the spinning blade to a unit flapwise and a
+    unit lagwise load with the aerodynamic span distribution (modal truncation
+    augmentation: the root bending that a few modes miss next to a soft hinge)."""
+    from .rotor import Inputs
+    q, v = model.initial_state()
+    saved, saved_g = model.inputs, model.p.gravity
+    out = []
+    try:
+        model.p.gravity = 0.0
+        for load in (Inputs(aero_lift=1.0), Inputs(aero_drag=1.0)):
+            model.inputs = load
+            Q = model.blade_terms(0.0, q, v)[1][0, 1:]
+            out.append(np.linalg.solve(K, Q)[nh:])
+    finally:
+        model.inputs, model.p.gravity = saved, saved_g
+    return np.array(out).T
 
 
 def make_basis(p) -> BladeBasis:

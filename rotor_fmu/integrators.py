@@ -107,7 +107,7 @@ class GeneralizedAlpha(Integrator):
 
     name = "generalized-alpha"
 
-    def __init__(self, system, rho_inf=0.8, newton_tol=1e-9, max_iter=12, **options):
+    def __init__(self, system, rho_inf=0.8, newton_tol=1e-6, max_iter=12, **options):
         super().__init__(system)
         r = float(rho_inf)
         self.am = (2 * r - 1) / (r + 1)
@@ -153,19 +153,34 @@ class GeneralizedAlpha(Integrator):
             self.jac = self.lu = self.lu_h = None
 
     def _jacobian(self, t, q, v, f0):
-        """Forward-difference df/dq and df/dv at (t, q, v)."""
+        """Forward-difference df/dq and df/dv at (t, q, v).
+
+        When the system declares ``jacobian_groups`` (the rotor: one group per blade
+        coordinate index, perturbed on every blade at once), each group costs one
+        evaluation and the entries coupling different blades (through the hub's
+        reaction only) are dropped: a cheaper iteration matrix for modified Newton.
+        """
         n = self.n_q
-        f_q = np.empty((n, n))
-        f_v = np.empty((n, n))
-        for j in range(n):  # setup of the iteration matrix, not the right-hand side
-            dq = 1e-7 * max(1.0, abs(q[j]))
-            qp = q.copy()
-            qp[j] += dq
-            f_q[:, j] = (self._solve(t, qp, v)[0] - f0) / dq
-            dv = 1e-7 * max(1.0, abs(v[j]))
-            vp = v.copy()
-            vp[j] += dv
-            f_v[:, j] = (self._solve(t, q, vp)[0] - f0) / dv
+        groups = getattr(self.system, "jacobian_groups", None)
+        if groups is None:
+            groups = [np.array([j]) for j in range(n)]
+        owner = getattr(self.system, "jacobian_owner", None)
+        f_q = np.zeros((n, n))
+        f_v = np.zeros((n, n))
+        for cols in groups:  # set-up of the iteration matrix, not the right-hand side
+            for base, out, other in ((q, f_q, v), (v, f_v, q)):
+                d = 1e-7 * np.maximum(1.0, np.abs(base[cols]))
+                pert = base.copy()
+                pert[cols] += d
+                f = self._solve(t, pert, v)[0] if base is q else self._solve(t, q, pert)[0]
+                df = f - f0
+                if cols.size == 1:
+                    out[:, cols[0]] = df / d[0]
+                else:
+                    # rows of blade k respond to the perturbation of blade k's coordinate
+                    rows = owner(cols)
+                    for c, r, dc in zip(cols, rows, d):
+                        out[r, c] = df[r] / dc
         self.n_jac += 1
         self.jac = (f_q, f_v)
 

@@ -116,6 +116,10 @@ class RotorParameters:
                        choices=("rigid", "modal", "fe"), kind=str)
     n_modes: int = _p(4, "1", "number of rotating modes per blade (fidelity 'modal')",
                       "engineering choice", low=1, high=60, kind=int)
+    static_correction: bool = _p(True, "", "add to the modal basis the static responses to unit flap and "
+                                           "lag loads of the aerodynamic shape (fidelity 'modal')",
+                                 "modal truncation augmentation (engineering choice)",
+                                 choices=(True, False), kind=bool)
     n_elements: int = _p(10, "1", "beam elements per blade (fidelity 'fe', and the mesh behind 'modal')",
                          "engineering choice", low=1, high=200, kind=int)
     modal_reference_speed: float = _p(float("nan"), "rad/s",

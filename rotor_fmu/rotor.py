@@ -138,6 +138,24 @@ class RotorModel:
         self._lrows = [r + 1 for r in self._hrows]
 
     # ------------------------------------------------------------------ layout
+    @property
+    def jacobian_groups(self):
+        """Coordinate groups for a finite-difference Jacobian: beta alone, then the
+        j-th coordinate of every blade together (blades couple only through beta)."""
+        nb, n = self.n_blades, self.n_blade
+        return [np.array([0])] + [1 + j + n * np.arange(nb) for j in range(n)]
+
+    def jacobian_owner(self, cols):
+        """Rows credited to each column of a grouped perturbation: its own blade's coordinates
+        (the hub row would see the sum over all blades, so it is left out)."""
+        n = self.n_blade
+        out = []
+        for c in cols:
+            k = (c - 1) // n
+            out.append(1 + k * n + np.arange(n))
+        return out
+
+
     def split(self, q):
         """beta, phi (nb,), theta (nb,), eta (nb, n) from a coordinate vector."""
         blade = q[1:].reshape(self.n_blades, self.n_blade)
@@ -473,7 +491,15 @@ class RotorModel:
                     + qdd_loc[:, nh1:] @ self._wR.T)
             Jw = self.J_section * (self._wsum * k["omega"] + k["etad"] @ self._wR.T)
             moment = moment - self.J_section * wdot - cross(k["omega"], Jw)
+        # physical tip position in the hub frame: height above the hub plane (+Y) and
+        # in-plane displacement in the direction of rotation (-z of the hub frame)
+        s_tip = eta @ b.tip.T
+        s_tip[:, 0] += self.p.blade_length   # foreshortening of the tip: second order here
+        rho_tip = self.p.hub_radius * k["ex"] + s_tip
+        tip_height = np.sum(rho_tip * k["ey"], axis=-1)
+        tip_lead = -np.sum(rho_tip * k["ez"], axis=-1)
         return dict(
+            tip_height=tip_height, tip_lead=tip_lead,
             beta=float(k["beta"]), beta_dot=float(k["betad"]),
             phi=np.array(k["phi"], float), theta=np.array(k["theta"], float),
             tip_defl_y=tip[:, 1].copy(), tip_defl_z=-tip[:, 2],

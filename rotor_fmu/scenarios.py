@@ -23,6 +23,8 @@ def kane_parameters(fidelity="modal", **overrides) -> RotorParameters:
 
     Flapwise bending is made 1e4 times stiffer: the scene has no out-of-plane load,
     so the flap modes stay at rest, and this keeps them out of the modal basis.
+    Three lag modes without static correction: the smooth Euler load needs no
+    augmentation, and the basis stays non-stiff for the explicit RK4 (benchmark).
     """
     k = KANE
     params = dict(n_blades=1, radius=k["length"], hub_radius=0.0, mass_per_length=k["mass_per_length"],
@@ -30,7 +32,7 @@ def kane_parameters(fidelity="modal", **overrides) -> RotorParameters:
                   rotary_inertia_flap=0.0, rotary_inertia_lag=0.0, torsional_inertia=0.0,
                   structural_damping=0.0, rotor_inertia=1e6, omega0=0.0, d_shaft=0.0,
                   flap_hinge="locked", lag_hinge="locked", drive="speed", gravity=0.0,
-                  fidelity=fidelity, n_modes=3, n_elements=10,
+                  fidelity=fidelity, n_modes=3, n_elements=10, static_correction=False,
                   modal_reference_speed=k["omega_s"] / 2)
     params.update(overrides)
     return RotorParameters(**params)

@@ -8,7 +8,8 @@ from rotor_fmu.rotor import Inputs, RotorModel
 
 
 def smooth_model():
-    p = RotorParameters(n_blades=2, fidelity="modal", n_modes=2, phi0=0.05, theta0=0.02)
+    p = RotorParameters(n_blades=2, fidelity="modal", n_modes=2, phi0=0.05, theta0=0.02,
+                        static_correction=False)
     m = RotorModel(p)
     m.inputs = Inputs(shaft_torque=6e4, aero_lift=8000.0)
     return m
