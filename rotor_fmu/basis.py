@@ -145,7 +145,12 @@ def modal_basis(p) -> BladeBasis:
         modes, lam = modes[:, keep], lam[keep]
     phi = modes[nh:]
     if p.static_correction:
-        phi = np.hstack([phi, _static_corrections(model, K, nh)])
+        corr = _static_corrections(model, K, nh)
+        # bending content only: an axial or torsional residue would enter the basis as a
+        # stiff direction of its own (the first axial mode, ~1e3 rad/s) after orthonormalisation
+        bending = np.array([lab[0] in "vw" or lab[:2] in ("ty", "tz") for lab in fe.labels])
+        corr[~bending] = 0.0
+        phi = np.hstack([phi, corr])
         # orthonormal basis of the span (drops a correction already inside it)
         U, sv, _ = np.linalg.svd(phi / np.linalg.norm(phi, axis=0), full_matrices=False)
         phi = U[:, sv > 1e-8 * sv[0]]

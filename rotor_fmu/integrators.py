@@ -107,14 +107,14 @@ class GeneralizedAlpha(Integrator):
 
     name = "generalized-alpha"
 
-    def __init__(self, system, rho_inf=0.8, newton_tol=1e-6, max_iter=12, **options):
+    def __init__(self, system, rho_inf=0.8, newton_tol=1e-6, atol=1e-8, max_iter=12, **options):
         super().__init__(system)
         r = float(rho_inf)
         self.am = (2 * r - 1) / (r + 1)
         self.af = r / (r + 1)
         self.gamma = 0.5 + self.af - self.am
         self.beta = 0.25 * (self.gamma + 0.5) ** 2
-        self.newton_tol, self.max_iter = newton_tol, max_iter
+        self.newton_tol, self.atol, self.max_iter = newton_tol, atol, max_iter
         self.memory = None
         self.jac = None        # (f_q, f_v)
         self.lu = None
@@ -202,10 +202,14 @@ class GeneralizedAlpha(Integrator):
         v_pred = v + h * (1 - g) * ab_n
         t1 = t + h
         with np.errstate(all="ignore"):
+            # attempts: the kept iteration matrix; a fresh one at the start of the step;
+            # a fresh one at the last iterate of the previous attempt
             jac_point = (t, q, v)
-            for attempt in range(2):
-                if self.jac is None or attempt == 1 or self._stale:
+            for attempt in range(3):
+                if attempt == 0 and (self.jac is None or self._stale):
+                    attempt = 1
                     self._stale = False
+                if attempt > 0:
                     tj, qj, vj = jac_point
                     a_lin, _ = self._solve(tj, qj, vj)
                     if not np.all(np.isfinite(a_lin)):
@@ -217,10 +221,11 @@ class GeneralizedAlpha(Integrator):
                 result, last = self._newton(t1, q_pred, v_pred, a_n, ab_n, h)
                 if result is not None:
                     break
-                # retry with the iteration matrix at the last finite iterate
-                if last is not None:
+                if attempt >= 1:
+                    if last is None:
+                        break
                     jac_point = (t1,) + last
-            else:
+            if result is None:
                 raise StepFailure(f"generalized-alpha: Newton did not converge at t = {t1:.6g} s "
                                   f"(h = {h:.3g} s)")
         a1, ab1, q1, v1, P1 = result
@@ -231,10 +236,17 @@ class GeneralizedAlpha(Integrator):
         return y_new
 
     def _newton(self, t1, q_pred, v_pred, a_n, ab_n, h):
-        """Modified Newton on a_{n+1}; returns (solution or None, last finite (q, v) iterate)."""
+        """Modified Newton on a_{n+1}; returns (solution or None, last finite (q, v) iterate).
+
+        Converged when the update moves every coordinate by less than
+        ``atol + newton_tol |q|`` and every rate by less than ``atol/h + newton_tol |v|``
+        (a displacement test: stiff, overdamped directions with large but
+        inconsequential accelerations do not hold the iteration up).
+        """
         am, af, g, b = self.am, self.af, self.gamma, self.beta
+        c = (1 - af) / (1 - am)
+        cq, cv = h * h * b * c, h * g * c
         a1 = a_n.copy()
-        scale = 1.0 + np.max(np.abs(a_n))
         last = None
         previous = np.inf
         for it in range(self.max_iter):
@@ -248,13 +260,14 @@ class GeneralizedAlpha(Integrator):
             last = (q1, v1)
             da = scipy.linalg.lu_solve(self.lu, res, check_finite=False)
             a1 = a1 - da
-            size = np.max(np.abs(da))
+            size = max(np.max(np.abs(cq * da) / (self.atol + self.newton_tol * np.abs(q1))),
+                       np.max(np.abs(cv * da) / (self.atol / h + self.newton_tol * np.abs(v1))))
             # converged, or stagnating at round-off level (stiff FE: the residual is noisy)
-            stagnant = it >= 2 and size > 0.5 * previous and size <= 1e3 * self.newton_tol * scale
+            stagnant = it >= 2 and size > 0.5 * previous and size <= 1e3
             previous = size
-            if size <= self.newton_tol * scale or stagnant:
+            if size <= 1.0 or stagnant:
                 # slow convergence: the iteration matrix is out of date, refresh next step
-                self._stale = it >= 4
+                self._stale = it >= 6
                 ab1 = ((1 - af) * a1 + af * a_n - am * ab_n) / (1 - am)
                 q1 = q_pred + h * h * b * ab1
                 v1 = v_pred + h * g * ab1
