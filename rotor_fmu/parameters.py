@@ -128,7 +128,9 @@ class RotorParameters:
     integrator: str = _p("generalized-alpha", "", "time integrator",
                          "engineering choice",
                          choices=("generalized-alpha", "rk4", "radau", "dop853"), kind=str)
-    max_step: float = _p(5e-3, "s", "largest internal time step", "benchmark (work-precision)",
+    max_step: float = _p(1.5e-3, "s", "largest internal time step",
+                         "benchmarks/bench_paper.py: largest generalized-alpha step with <= 1 % tip error "
+                         "on the paper scene (modal)",
                          low=1e-7, high=1.0)
     rho_inf: float = _p(0.8, "1", "spectral radius at infinity of generalized-alpha", "Chung-Hulbert",
                         low=0.0, high=1.0)

@@ -32,6 +32,7 @@ of rotation).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -136,6 +137,15 @@ class RotorModel:
         self._hrows = [0] + ([1] if self.flap_free else []) + ([2] if self.lag_free else [])
         # rows of the kinematics' vecs holding the hinge-like columns e^_y, e^_z, e_y
         self._lrows = [r + 1 for r in self._hrows]
+        if self.n_hinge == 0:  # locked hinges: constant frame rows (see kinematics)
+            rows = np.zeros((p.n_blades, 6, 3))
+            cph, sph = math.cos(p.phi0), math.sin(p.phi0)
+            cth, sth = math.cos(p.theta0), math.sin(p.theta0)
+            rows[:, 0] = (cth * cph, -sph, sth * cph)
+            rows[:, 1] = (cth * sph, cph, sth * sph)
+            rows[:, 2] = (-sth, 0.0, cth)
+            rows[:, 3] = (0.0, 1.0, 0.0)
+            self._frame_rows = rows
 
     # ------------------------------------------------------------------ layout
     @property
@@ -228,23 +238,31 @@ class RotorModel:
         nb, g, n = self.n_blades, b.x.size, b.n
         beta, phi, theta, eta = self.split(q)
         betad, phid, thetad, etad = self.split_rates(v)
-        cph, sph, cth, sth = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
         dtype = np.result_type(q, v)
-        # rows of vecs: e^_x, e^_y, e^_z, e_y, omega, omega'_c  (nb, 6, 3)
-        vecs = np.zeros((nb, 6, 3), dtype=dtype)
-        vecs[:, 0, 0], vecs[:, 0, 1], vecs[:, 0, 2] = cth * cph, -sph, sth * cph
-        vecs[:, 1, 0], vecs[:, 1, 1], vecs[:, 1, 2] = cth * sph, cph, sth * sph
-        vecs[:, 2, 0], vecs[:, 2, 2] = -sth, cth
-        vecs[:, 3, 1] = 1.0
-        ex, ey, ez = vecs[:, 0], vecs[:, 1], vecs[:, 2]
-        Omega = phid[:, None] * ez
-        Omega[:, 1] += thetad
-        vecs[:, 4] = betad * ey + Omega
-        omega = vecs[:, 4]
-        ey_dot = -cross(Omega, ey)
-        ez_dot = np.zeros_like(ez)                       # -theta' e_y x e^_z
-        ez_dot[:, 0], ez_dot[:, 2] = -thetad * ez[:, 2], thetad * ez[:, 0]
-        vecs[:, 5] = betad * ey_dot + phid[:, None] * ez_dot
+        if self.n_hinge == 0:
+            # hingeless: the hinged frames do not move relative to the hub
+            vecs = self._frame_rows.astype(dtype)
+            ex, ey, ez = vecs[:, 0], vecs[:, 1], vecs[:, 2]
+            vecs[:, 4] = betad * ey
+            omega = vecs[:, 4]
+            ey_dot = ez_dot = np.zeros_like(ey)
+        else:
+            cph, sph, cth, sth = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
+            # rows of vecs: e^_x, e^_y, e^_z, e_y, omega, omega'_c  (nb, 6, 3)
+            vecs = np.zeros((nb, 6, 3), dtype=dtype)
+            vecs[:, 0, 0], vecs[:, 0, 1], vecs[:, 0, 2] = cth * cph, -sph, sth * cph
+            vecs[:, 1, 0], vecs[:, 1, 1], vecs[:, 1, 2] = cth * sph, cph, sth * sph
+            vecs[:, 2, 0], vecs[:, 2, 2] = -sth, cth
+            vecs[:, 3, 1] = 1.0
+            ex, ey, ez = vecs[:, 0], vecs[:, 1], vecs[:, 2]
+            Omega = phid[:, None] * ez
+            Omega[:, 1] += thetad
+            vecs[:, 4] = betad * ey + Omega
+            omega = vecs[:, 4]
+            ey_dot = -cross(Omega, ey)
+            ez_dot = np.zeros_like(ez)                       # -theta' e_y x e^_z
+            ez_dot[:, 0], ez_dot[:, 2] = -thetad * ez[:, 2], thetad * ez[:, 0]
+            vecs[:, 5] = betad * ey_dot + phid[:, None] * ez_dot
         X = (vecs @ _SKEW_MAP).reshape(nb, 6, 3, 3)      # skew matrices of every row
         W = X[:, 4]
 
@@ -265,13 +283,12 @@ class RotorModel:
         L[..., 0, nh1:] -= Heta                       # J = S - e_x (H eta)^T
 
         Wt = np.swapaxes(W, 1, 2)
-        vel = s @ Wt + sd - (betad * r) * ez[:, None, :]
         A1 = X[:, 5] + W @ W
         a_c = s @ np.swapaxes(A1, 1, 2) + 2.0 * (sd @ Wt)
         a_c[..., 0] -= (Hetad @ etad[:, :, None])[..., 0]
         a_c -= (betad * betad * r) * ex[:, None, :]
         return dict(beta=beta, phi=phi, theta=theta, eta=eta, betad=betad, phid=phid,
-                    thetad=thetad, etad=etad, ey=ey, ex=ex, ez=ez, s=s, L=L, vel=vel, a_c=a_c,
+                    thetad=thetad, etad=etad, ey=ey, ex=ex, ez=ez, s=s, sd=sd, W=W, L=L, a_c=a_c,
                     omega=omega, omegad_c=vecs[:, 5], ey_dot=ey_dot, ez_dot=ez_dot, vecs=vecs)
 
     def _rotary(self, k):
@@ -316,9 +333,12 @@ class RotorModel:
         # external point forces: gravity along -Y and aerodynamic lift (+Y) / drag (hub +z,
         # against the rotation); the hub's Y and z in B are e^_y and e^_z.
         u = self.inputs
-        psi = k["beta"] + self.azimuth_offset
-        lift = u.aero_lift + u.aero_lift_cos * np.cos(psi) + u.aero_lift_sin * np.sin(psi)
-        F_dir = lift[:, None] * k["ey"] + u.aero_drag * k["ez"]             # (nb, 3)
+        if u.aero_lift_cos or u.aero_lift_sin:
+            psi = k["beta"] + self.azimuth_offset
+            lift = (u.aero_lift + u.aero_lift_cos * np.cos(psi) + u.aero_lift_sin * np.sin(psi))[:, None]
+        else:
+            lift = u.aero_lift
+        F_dir = lift * k["ey"] + u.aero_drag * k["ez"]                     # (nb, 3)
         F_ext = (self.aero_w[None, :, None] * F_dir[:, None, :]
                  - (p.gravity * self.mass)[None, :, None] * k["ey"][:, None, :])
         F_tot = F_ext - self.mass[None, :, None] * k["a_c"]
@@ -338,7 +358,13 @@ class RotorModel:
             j += 1
         if self.lag_free:
             Q_loc[:, j] -= p.k_lag * k["theta"] + p.d_lag * k["thetad"]
-        aero_power = np.sum(F_dir * (self.aero_w @ k["vel"]))
+        if u.aero_lift or u.aero_drag or u.aero_lift_cos or u.aero_lift_sin:
+            # point velocity v = omega x s + s' - beta' r e^_z
+            vel = (k["s"] @ np.swapaxes(k["W"], 1, 2) + k["sd"]
+                   - (k["betad"] * p.hub_radius) * k["ez"][:, None, :])
+            aero_power = np.sum(F_dir * (self.aero_w @ vel))
+        else:
+            aero_power = 0.0
         k.update(F_ext=F_ext, F_tot=F_tot, M_loc=M_loc)
         return M_loc, Q_loc, k, aero_power
 
