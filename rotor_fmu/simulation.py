@@ -7,8 +7,8 @@ as it was.  No FMI code here.
 """
 from __future__ import annotations
 
+import io
 import math
-import pickle
 
 import numpy as np
 
@@ -21,6 +21,7 @@ __all__ = ["Simulator", "Inputs", "StepFailure", "paper_inputs", "run"]
 #: a step fails when the energy balance E - E0 - (W_in - W_damped) is off by more
 #: than this fraction of the energy scale |E0| + |W_in| + W_damped (numerical blow-up)
 ENERGY_BLOWUP_FRACTION = 0.5
+_STATE_VERSION = 2
 
 
 def paper_inputs(p: RotorParameters) -> Inputs:
@@ -85,7 +86,7 @@ class Simulator:
         except StepFailure:
             self._restore(saved)
             raise
-        except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        except Exception as exc:  # any failure inside the step: undo it, report it as a StepFailure
             self._restore(saved)
             raise StepFailure(f"{type(exc).__name__}: {exc}") from None
 
@@ -124,19 +125,33 @@ class Simulator:
         self.model.inputs = self.inputs
 
     def get_state(self) -> bytes:
-        """Complete internal state (time, state vector, integrator memory, inputs) as bytes."""
-        return pickle.dumps(dict(version=1, n_q=self.n_q, t=self.t, y=self.y, energy0=self.energy0,
-                                 memory=self.integrator.get_memory(),
-                                 inputs=self.inputs.as_array()), protocol=4)
+        """Complete internal state (time, state vector, integrator memory, inputs) as bytes.
+
+        An ``.npz`` archive of plain arrays, read back with ``allow_pickle=False``, so a
+        state blob from elsewhere cannot run code.
+        """
+        arrays = dict(version=np.array(_STATE_VERSION), n_q=np.array(self.n_q), t=np.array(self.t),
+                      y=self.y, energy0=np.array(self.energy0), inputs=self.inputs.as_array())
+        for k, v in self.integrator.get_memory().items():
+            arrays["mem_" + k] = np.asarray(v)
+        buf = io.BytesIO()
+        np.savez(buf, **arrays)
+        return buf.getvalue()
 
     def set_state(self, blob: bytes) -> None:
-        """Restore a state from :meth:`get_state` (same parameters)."""
-        d = pickle.loads(blob)
-        if d.get("version") != 1 or d.get("n_q") != self.n_q:
+        """Restore a state from :meth:`get_state` (same parameters); ValueError if it does not fit."""
+        try:
+            with np.load(io.BytesIO(bytes(blob)), allow_pickle=False) as d:
+                data = {k: d[k] for k in d.files}
+        except Exception as exc:
+            raise ValueError(f"not a Simulator state: {exc}") from None
+        if int(data.get("version", -1)) != _STATE_VERSION or int(data.get("n_q", -1)) != self.n_q \
+                or data["y"].shape != self.y.shape:
             raise ValueError("state was saved by a Simulator with different parameters")
-        self.t, self.y, self.energy0 = float(d["t"]), np.array(d["y"]), float(d["energy0"])
-        self.integrator.set_memory(d["memory"])
-        self.inputs = Inputs(*[float(x) for x in d["inputs"]])
+        memory = {k[4:]: v for k, v in data.items() if k.startswith("mem_")}
+        self.integrator.set_memory(memory)
+        self.t, self.y, self.energy0 = float(data["t"]), np.array(data["y"]), float(data["energy0"])
+        self.inputs = Inputs(*[float(x) for x in data["inputs"]])
         self.model.inputs = self.inputs
         self._outputs = None
 
