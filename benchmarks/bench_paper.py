@@ -50,7 +50,8 @@ def main(argv=None):
           f"max tip height {np.max(np.abs(ref_y)):.4f} m, elastic tip flap {np.max(np.abs(ref_z)):.4f} m")
     configs = [("rigid", "generalized-alpha", 5e-3), ("rigid", "rk4", 5e-3),
                ("modal", "generalized-alpha", 1e-2), ("modal", "generalized-alpha", 5e-3),
-               ("modal", "generalized-alpha", 2.5e-3), ("modal", "rk4", 5e-3), ("modal", "rk4", 2.5e-3),
+               ("modal", "generalized-alpha", 2.5e-3), ("modal", "generalized-alpha", 1.5e-3),
+               ("modal", "generalized-alpha", 1e-3), ("modal", "rk4", 1e-3),
                ("modal", "radau", 1e-2), ("modal", "dop853", 1e-2),
                ("modal", "rk4", 2.5e-3, dict(static_correction=False)),
                ("modal", "generalized-alpha", 5e-3, dict(static_correction=False)),

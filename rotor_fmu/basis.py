@@ -179,7 +179,8 @@ def _static_corrections(model, K, nh):
         for load in (Inputs(aero_lift=1.0), Inputs(aero_drag=1.0)):
             model.inputs = load
             Q = model.blade_terms(0.0, q, v)[1][0, 1:]
-            out.append(np.linalg.solve(K, Q)[nh:])
+            # least squares: a free hinge without spring at rest has no static stiffness
+            out.append(np.linalg.lstsq(K, Q, rcond=None)[0][nh:])
     finally:
         model.inputs, model.p.gravity = saved, saved_g
     return np.array(out).T

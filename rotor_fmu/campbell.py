@@ -8,7 +8,8 @@ equilibrium, then the state matrix
 
 of the blade coordinates (free hinges and elastic coordinates) is formed by
 complex-step differentiation (exact to round-off) and its eigenvalues give the
-frequencies |Im lambda| (Coriolis coupling included).  Modes are labelled by
+(damped) frequencies Im lambda of the oscillatory modes (Coriolis coupling
+included; overdamped and zero eigenvalues are left out).  Modes are labelled by
 their dominant content: flap (v, phi), lag (w, theta), torsion, axial.
 """
 from __future__ import annotations
@@ -43,7 +44,7 @@ def steady_state(model: RotorModel, omega: float, iterations: int = 20):
         if np.max(np.abs(Q)) < 1e-9 * (1 + np.max(np.abs(Q))) or n == 0:
             break
         K = _jacobian_q(model, q, v)
-        dq = np.linalg.solve(K, Q)
+        dq = np.linalg.lstsq(K, Q, rcond=None)[0]  # a free hinge without spring at rest is singular
         q = q.copy()
         q[1:] += dq
         if np.max(np.abs(dq)) < 1e-14:
@@ -107,11 +108,13 @@ def frequencies(p: RotorParameters, omega: float, n_modes: int | None = None):
     A = state_matrix(model, q, v)
     lam, vec = np.linalg.eig(A)
     n = model.n_blade
-    keep = lam.imag >= 0
+    # oscillatory modes only (one of each conjugate pair); overdamped and rigid-body
+    # (zero) eigenvalues have no frequency to plot
+    keep = lam.imag > 1e-9 * (1.0 + np.abs(lam))
     lam, vec = lam[keep], vec[:n, keep]
-    order = np.argsort(np.abs(lam))
+    order = np.argsort(lam.imag)
     lam, vec = lam[order], vec[:, order]
-    freq = np.abs(lam)  # undamped natural frequency |lambda|
+    freq = lam.imag  # damped natural frequency
     labels = _labels(model, vec)
     if n_modes is not None:
         freq, labels = freq[:n_modes], labels[:n_modes]

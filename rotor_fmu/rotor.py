@@ -25,9 +25,10 @@ the velocity of a point is v = L q' with the partial velocities (columns of L)
 Mass matrix (paper eq. 8-9) M = sum_g m_g L^T L (+ rotary inertia, + hub);
 quadratic-velocity vector in virtual-power form Q_v = -sum_g m_g L^T a_c, a_c the
 acceleration at q'' = 0 (equal to the paper's Q_v = -M' q' + 1/2 q'^T dM/dq q',
-eq. 2-3, 10-13; the test suite checks one against the other).  Sign conventions
-of the internal frame: +theta and +z point against... see :meth:`RotorModel.outputs`
-for the public signs (phi up, theta and lag deflection positive in the direction
+eq. 2-3, 10-13; the test suite checks one against the other).  Internal signs:
+A1 = Ry turns +x towards -z, so the rotation runs towards -z; +theta leads and the
+elastic lag coordinate w points against the rotation.  :meth:`RotorModel.outputs`
+gives the public signs (phi up, theta and lag deflection positive in the direction
 of rotation).
 """
 from __future__ import annotations
@@ -206,16 +207,6 @@ class RotorModel:
             blade[:, k] = self.p.theta0
         v[0] = self.p.omega0
         return q, v
-
-    def _columns(self, hinge_cols, eta_cols):
-        """Assemble per-blade columns [beta, free hinges..., eta] along the last axis."""
-        cols = [hinge_cols[0][..., None]]
-        if self.flap_free:
-            cols.append(hinge_cols[1][..., None])
-        if self.lag_free:
-            cols.append(hinge_cols[2][..., None])
-        cols.append(eta_cols)
-        return np.concatenate(cols, axis=-1)
 
     # -------------------------------------------------------------- kinematics
     def kinematics(self, q, v):

@@ -77,9 +77,11 @@ class Simulator:
             n_sub = max(1, math.ceil(h / self.p.max_step - 1e-9))
             hs = h / n_sub
             t, y = self.t, self.y
-            for i in range(n_sub):
-                y = self.integrator.step(t, y, hs)
-                t = self.t + (i + 1) * hs
+            # a blow-up is caught below as a StepFailure; no floating-point warnings
+            with np.errstate(all="ignore"):
+                for i in range(n_sub):
+                    y = self.integrator.step(t, y, hs)
+                    t = self.t + (i + 1) * hs
             self.t, self.y = self.t + h, y
             self._outputs = None
             self._check_energy()
