@@ -131,6 +131,13 @@ class RotorModel:
         self._RJR = np.einsum("g,a,gai,gaj->ij", b.weight, self.J_section, b.R, b.R)
         self._wsum = b.weight.sum()
         self._has_rotary = bool(np.any(self.J_section > 0))
+        self._has_damping = bool(np.any(b.D != 0))
+        # read-only constants handed out by split()/split_rates() for locked hinges
+        self._locked_phi = np.full(p.n_blades, p.phi0)
+        self._locked_theta = np.full(p.n_blades, p.theta0)
+        self._zero_rates = np.zeros(p.n_blades)
+        for arr in (self._locked_phi, self._locked_theta, self._zero_rates):
+            arr.flags.writeable = False
         self._sqrt_mass = np.sqrt(self.mass)
         g = b.x.size
         self._S2T = np.ascontiguousarray(b.S.reshape(g * 3, b.n).T)      # s = eta @ S2T
@@ -147,6 +154,9 @@ class RotorModel:
             rows[:, 2] = (-sth, 0.0, cth)
             rows[:, 3] = (0.0, 1.0, 0.0)
             self._frame_rows = rows
+            self._skew_ey = skew(rows[:, 1])
+            self._skew_ey_T = np.ascontiguousarray(np.swapaxes(self._skew_ey, 1, 2))
+            self._skew_ey2_T = np.ascontiguousarray(np.swapaxes(self._skew_ey @ self._skew_ey, 1, 2))
 
     # ------------------------------------------------------------------ layout
     @property
@@ -175,18 +185,19 @@ class RotorModel:
             phi = blade[:, 0]
             k = 1
         else:
-            phi = np.full(self.n_blades, self.p.phi0, dtype=q.dtype)
+            phi = self._locked_phi if q.dtype == float else np.full(self.n_blades, self.p.phi0, q.dtype)
         if self.lag_free:
             theta = blade[:, k]
             k += 1
         else:
-            theta = np.full(self.n_blades, self.p.theta0, dtype=q.dtype)
+            theta = (self._locked_theta if q.dtype == float
+                     else np.full(self.n_blades, self.p.theta0, q.dtype))
         return q[0], phi, theta, blade[:, k:]
 
     def split_rates(self, v):
         """Rates with locked hinges set to zero."""
         blade = v[1:].reshape(self.n_blades, self.n_blade)
-        zero = np.zeros(self.n_blades, dtype=v.dtype)
+        zero = self._zero_rates if v.dtype == float else np.zeros(self.n_blades, v.dtype)
         k = 0
         phid = blade[:, 0] if self.flap_free else zero
         k += int(self.flap_free)
@@ -254,9 +265,6 @@ class RotorModel:
             ez_dot = np.zeros_like(ez)                       # -theta' e_y x e^_z
             ez_dot[:, 0], ez_dot[:, 2] = -thetad * ez[:, 2], thetad * ez[:, 0]
             vecs[:, 5] = betad * ey_dot + phid[:, None] * ez_dot
-        X = (vecs @ _SKEW_MAP).reshape(nb, 6, 3, 3)      # skew matrices of every row
-        W = X[:, 4]
-
         Heta = (eta @ self._H2T).reshape(nb, g, n)
         Hetad = (etad @ self._H2T).reshape(nb, g, n)
         s = (eta @ self._S2T).reshape(nb, g, 3)
@@ -267,15 +275,21 @@ class RotorModel:
         r = self.p.hub_radius
         nh1 = 1 + self.n_hinge
         L = np.empty((nb, g, 3, nh1 + n), dtype=s.dtype)
-        Y = np.swapaxes(X[:, self._lrows], 1, 3).reshape(nb, 3, 3 * nh1)   # Y[b, j, (i, k)]
-        L[..., :nh1] = (s @ Y).reshape(nb, g, 3, nh1)
-        L[..., 0] -= r * ez[:, None, :]               # e^_y x r e^_x = -r e^_z
         L[..., nh1:] = b.S
         L[..., 0, nh1:] -= Heta                       # J = S - e_x (H eta)^T
-
-        Wt = np.swapaxes(W, 1, 2)
-        A1 = X[:, 5] + W @ W
-        a_c = s @ np.swapaxes(A1, 1, 2) + 2.0 * (sd @ Wt)
+        if self.n_hinge == 0:
+            # omega = beta' e^_y with a constant e^_y: constant skew matrices, scaled
+            W = betad * self._skew_ey
+            L[..., 0] = s @ self._skew_ey_T - r * ez[:, None, :]
+            a_c = (betad * betad) * (s @ self._skew_ey2_T) + (2.0 * betad) * (sd @ self._skew_ey_T)
+        else:
+            X = (vecs @ _SKEW_MAP).reshape(nb, 6, 3, 3)      # skew matrices of every row
+            W = X[:, 4]
+            Y = np.swapaxes(X[:, self._lrows], 1, 3).reshape(nb, 3, 3 * nh1)   # Y[b, j, (i, k)]
+            L[..., :nh1] = (s @ Y).reshape(nb, g, 3, nh1)
+            L[..., 0] -= r * ez[:, None, :]               # e^_y x r e^_x = -r e^_z
+            A1 = X[:, 5] + W @ W
+            a_c = s @ np.swapaxes(A1, 1, 2) + 2.0 * (sd @ np.swapaxes(W, 1, 2))
         a_c[..., 0] -= (Hetad @ etad[:, :, None])[..., 0]
         a_c -= (betad * betad * r) * ex[:, None, :]
         return dict(beta=beta, phi=phi, theta=theta, eta=eta, betad=betad, phid=phid,
@@ -393,9 +407,13 @@ class RotorModel:
             torque = m_bb * betadd + np.einsum("bi,bi->", m_k, a_k) - Q_beta
         a = np.concatenate([np.atleast_1d(betadd), a_k.ravel()])
         p_in = torque * betad + aero_power
-        phid, thetad, etad = k["phid"], k["thetad"], k["etad"]
-        p_damp = (p.d_shaft * betad ** 2 + p.d_flap * (phid @ phid) + p.d_lag * (thetad @ thetad)
-                  + np.sum((etad @ self.basis.D) * etad))
+        p_damp = p.d_shaft * betad ** 2
+        if self.flap_free:
+            p_damp = p_damp + p.d_flap * (k["phid"] @ k["phid"])
+        if self.lag_free:
+            p_damp = p_damp + p.d_lag * (k["thetad"] @ k["thetad"])
+        if self._has_damping:
+            p_damp = p_damp + np.sum((k["etad"] @ self.basis.D) * k["etad"])
         powers = np.array([p_in, p_damp])
         if full:
             k.update(M_loc=M_loc, Q_loc=Q_loc, a=a, hub_torque=torque)

@@ -9,7 +9,8 @@ from rotor_fmu.rotor import Inputs, RotorModel
 
 CASES = [dict(fidelity="rigid"), dict(fidelity="modal", n_modes=3),
          dict(fidelity="fe", n_elements=3), dict(fidelity="fe", n_elements=2, lag_hinge="locked"),
-         dict(fidelity="modal", n_modes=2, flap_hinge="locked", n_blades=3)]
+         dict(fidelity="modal", n_modes=2, flap_hinge="locked", n_blades=3),
+         dict(fidelity="modal", n_modes=3, flap_hinge="locked", lag_hinge="locked", phi0=0.1, theta0=-0.05)]
 
 
 @pytest.mark.parametrize("case", CASES, ids=lambda c: "-".join(f"{k}={v}" for k, v in c.items()))
