@@ -107,3 +107,16 @@ def test_cyclic_lift_flaps_blades_at_different_azimuths():
     sim.do_step(0.5)
     phi = sim.outputs()["phi"]
     assert np.ptp(phi) > 1e-3
+
+
+def test_modal_follows_the_fe_blade_on_the_paper_scene():
+    """Cross-fidelity: the default modal blade (4 modes + static corrections) tracks the FE blade's
+    tip height over the first 0.5 s of the paper scene (the lightly damped flap transient)."""
+    from rotor_fmu.simulation import Simulator, run
+    series = {}
+    for fid, h in (("fe", 1e-3), ("modal", 1e-3)):
+        sim = Simulator(RotorParameters(fidelity=fid, max_step=h))
+        series[fid] = run(sim, 0.5, 0.01, keys=("tip_height", "phi"))
+    fe, modal = series["fe"]["tip_height"][:, 0], series["modal"]["tip_height"][:, 0]
+    assert np.max(np.abs(modal - fe)) <= 0.01 * np.max(np.abs(fe))
+    assert np.max(np.abs(series["modal"]["phi"] - series["fe"]["phi"])) <= 0.03 * np.max(series["fe"]["phi"])
