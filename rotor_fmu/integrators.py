@@ -126,7 +126,7 @@ class GeneralizedAlpha(Integrator):
         n = self.n_q
         a, powers = self._solve(t, y[:n], y[n:2 * n])
         _check_finite(a, "initial acceleration")
-        self.memory = dict(a=a, ab=a.copy(), powers=powers)
+        self.memory = dict(a=a, ab=a.copy(), powers=powers, a_prev=a.copy(), h_prev=np.array(0.0))
 
     def _solve(self, t, q, v):
         self.n_eval += 1
@@ -218,7 +218,11 @@ class GeneralizedAlpha(Integrator):
                     self._factor(h)
                 elif self.lu_h != h:
                     self._factor(h)
-                result, last = self._newton(t1, q_pred, v_pred, a_n, ab_n, h)
+                # predictor: linear extrapolation of the acceleration over the last step
+                h_prev = float(self.memory.get("h_prev", 0.0))
+                a_guess = (a_n + (h / h_prev) * (a_n - self.memory["a_prev"]) if h_prev > 0 and attempt == 0
+                           else a_n)
+                result, last = self._newton(t1, q_pred, v_pred, a_n, ab_n, h, a_guess)
                 if result is not None:
                     break
                 if attempt >= 1:
@@ -232,10 +236,10 @@ class GeneralizedAlpha(Integrator):
         W1 = W + 0.5 * h * (P_n + P1)
         y_new = np.concatenate([q1, v1, W1])
         _check_finite(y_new, "state after the generalized-alpha step")
-        self.memory = dict(a=a1, ab=ab1, powers=P1)
+        self.memory = dict(a=a1, ab=ab1, powers=P1, a_prev=a_n.copy(), h_prev=np.array(h))
         return y_new
 
-    def _newton(self, t1, q_pred, v_pred, a_n, ab_n, h):
+    def _newton(self, t1, q_pred, v_pred, a_n, ab_n, h, a_guess):
         """Modified Newton on a_{n+1}; returns (solution or None, last finite (q, v) iterate).
 
         Converged when the update moves every coordinate by less than
@@ -246,7 +250,7 @@ class GeneralizedAlpha(Integrator):
         am, af, g, b = self.am, self.af, self.gamma, self.beta
         c = (1 - af) / (1 - am)
         cq, cv = h * h * b * c, h * g * c
-        a1 = a_n.copy()
+        a1 = a_guess.copy()
         last = None
         previous = np.inf
         for it in range(self.max_iter):
