@@ -46,6 +46,9 @@ class Integrator:
     def set_memory(self, memory):
         pass
 
+    def prescribe(self, index, acceleration):
+        """Coordinate ``index`` moves with a known acceleration from now on (kinematic drive)."""
+
     def _rhs(self, t, y):
         self.n_eval += 1
         return self.system.rhs(t, y)
@@ -131,6 +134,14 @@ class GeneralizedAlpha(Integrator):
     def _solve(self, t, q, v):
         self.n_eval += 1
         return self.system.solve(t, q, v)
+
+    def prescribe(self, index, acceleration):
+        """Align the algorithmic acceleration with a prescribed one, so a constant prescribed
+        acceleration is integrated exactly (no lag from the previous step's value)."""
+        if self.memory is not None:
+            for key in ("a", "ab"):
+                self.memory[key] = self.memory[key].copy()
+                self.memory[key][index] = acceleration
 
     def get_memory(self):
         mem = {k: v.copy() for k, v in self.memory.items()} if self.memory else {}

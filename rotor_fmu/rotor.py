@@ -48,7 +48,11 @@ def cross(a, b):
     """Cross product over the last axis (broadcasting; complex-safe, faster than np.cross)."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape), dtype=np.result_type(a, b))
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
 
 
 _LEVI_CIVITA = np.zeros((3, 3, 3))
@@ -67,7 +71,10 @@ def skew(c):
 
 def cross_ey(s):
     """e_y x s = (s_z, 0, -s_x)."""
-    return np.stack([s[..., 2], np.zeros_like(s[..., 0]), -s[..., 0]], axis=-1)
+    out = np.zeros_like(s)
+    out[..., 0] = s[..., 2]
+    out[..., 2] = -s[..., 0]
+    return out
 
 
 @dataclass
@@ -313,9 +320,10 @@ class RotorModel:
         M_hh = W * (JG @ np.swapaxes(Gh, 1, 2))
         M_he = JG @ self._wR
         Jw = Jd * (W * k["omega"] + k["etad"] @ self._wR.T)   # int J omega_s dx
-        Z = np.stack([-k["ey_dot"],
-                      betad * k["ex"] - k["ez_dot"],
-                      -betad * cross_ey(k["ey"]) - phid[:, None] * cross_ey(k["ez"])], axis=1)
+        Z = np.empty((Gh.shape[0], 3, 3), dtype=Gh.dtype)
+        Z[:, 0] = -k["ey_dot"]
+        Z[:, 1] = betad * k["ex"] - k["ez_dot"]
+        Z[:, 2] = -cross_ey(betad * k["ey"] + phid[:, None] * k["ez"])
         Jwd = Jd * k["omegad_c"]
         Q_h = (Z[:, self._hrows] @ Jw[..., None])[..., 0] - W * (Gh @ Jwd[..., None])[..., 0]
         Q_e = -(Jwd @ self._wR)

@@ -74,6 +74,8 @@ class Simulator:
         try:
             self.model.inputs = self.inputs
             self._prepare_drive(h)
+            if self.p.drive == "speed":
+                self.integrator.prescribe(0, self.model.beta_acceleration)
             n_sub = max(1, math.ceil(h / self.p.max_step - 1e-9))
             hs = h / n_sub
             t, y = self.t, self.y
