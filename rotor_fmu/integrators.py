@@ -65,7 +65,9 @@ class RK4(Integrator):
         k3 = self._rhs(t + h / 2, y + h / 2 * k2)
         k4 = self._rhs(t + h, y + h * k3)
         y_new = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        _check_finite(y_new, "state after the RK4 step")
+        _check_finite(y_new, f"state after the RK4 step (h = {h:.3g} s beyond the explicit stability "
+                             "limit? reduce max_step or use generalized-alpha; a modal blade with "
+                             "static_correction is stiff)")
         return y_new
 
 

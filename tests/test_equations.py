@@ -120,3 +120,16 @@ def test_modal_follows_the_fe_blade_on_the_paper_scene():
     fe, modal = series["fe"]["tip_height"][:, 0], series["modal"]["tip_height"][:, 0]
     assert np.max(np.abs(modal - fe)) <= 0.01 * np.max(np.abs(fe))
     assert np.max(np.abs(series["modal"]["phi"] - series["fe"]["phi"])) <= 0.03 * np.max(series["fe"]["phi"])
+
+
+@pytest.mark.parametrize("shape,power", [("uniform", 0), ("linear", 1), ("quadratic", 2)])
+def test_aerodynamic_load_distribution_has_exact_total_and_centroid(shape, power):
+    from rotor_fmu.basis import fe_basis
+    from rotor_fmu.rotor import aero_weights
+    p = RotorParameters(aero_shape=shape)
+    w = aero_weights(fe_basis(p), p.hub_radius, shape)
+    R, r = p.radius, p.hub_radius
+    k = power
+    centroid = (k + 1) / (k + 2) * (R ** (k + 2) - r ** (k + 2)) / (R ** (k + 1) - r ** (k + 1))
+    assert w.sum() == pytest.approx(1.0, rel=1e-14)
+    assert np.sum(w * (r + fe_basis(p).x)) == pytest.approx(centroid, rel=1e-12)
