@@ -143,7 +143,8 @@ class RotorModel:
         self._locked_phi = np.full(p.n_blades, p.phi0)
         self._locked_theta = np.full(p.n_blades, p.theta0)
         self._zero_rates = np.zeros(p.n_blades)
-        for arr in (self._locked_phi, self._locked_theta, self._zero_rates):
+        self._zero_vectors = np.zeros((p.n_blades, 3))
+        for arr in (self._locked_phi, self._locked_theta, self._zero_rates, self._zero_vectors):
             arr.flags.writeable = False
         self._sqrt_mass = np.sqrt(self.mass)
         g = b.x.size
@@ -250,11 +251,14 @@ class RotorModel:
         dtype = np.result_type(q, v)
         if self.n_hinge == 0:
             # hingeless: the hinged frames do not move relative to the hub
-            vecs = self._frame_rows.astype(dtype)
-            ex, ey, ez = vecs[:, 0], vecs[:, 1], vecs[:, 2]
-            vecs[:, 4] = betad * ey
-            omega = vecs[:, 4]
-            ey_dot = ez_dot = np.zeros_like(ey)
+            rows = self._frame_rows
+            ex, ey, ez = rows[:, 0], rows[:, 1], rows[:, 2]
+            omega = betad * ey
+            ey_dot = ez_dot = self._zero_vectors
+            vecs = None
+            if self._has_rotary or dtype != float:
+                vecs = rows.astype(dtype)
+                vecs[:, 4] = omega
         else:
             cph, sph, cth, sth = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
             # rows of vecs: e^_x, e^_y, e^_z, e_y, omega, omega'_c  (nb, 6, 3)
@@ -287,8 +291,10 @@ class RotorModel:
         if self.n_hinge == 0:
             # omega = beta' e^_y with a constant e^_y: constant skew matrices, scaled
             W = betad * self._skew_ey
-            L[..., 0] = s @ self._skew_ey_T - r * ez[:, None, :]
+            L[..., 0] = s @ self._skew_ey_T
             a_c = (betad * betad) * (s @ self._skew_ey2_T) + (2.0 * betad) * (sd @ self._skew_ey_T)
+            if r:
+                L[..., 0] -= r * ez[:, None, :]
         else:
             X = (vecs @ _SKEW_MAP).reshape(nb, 6, 3, 3)      # skew matrices of every row
             W = X[:, 4]
@@ -298,10 +304,12 @@ class RotorModel:
             A1 = X[:, 5] + W @ W
             a_c = s @ np.swapaxes(A1, 1, 2) + 2.0 * (sd @ np.swapaxes(W, 1, 2))
         a_c[..., 0] -= (Hetad @ etad[:, :, None])[..., 0]
-        a_c -= (betad * betad * r) * ex[:, None, :]
+        if r:
+            a_c -= (betad * betad * r) * ex[:, None, :]
         return dict(beta=beta, phi=phi, theta=theta, eta=eta, betad=betad, phid=phid,
                     thetad=thetad, etad=etad, ey=ey, ex=ex, ez=ez, s=s, sd=sd, W=W, L=L, a_c=a_c,
-                    omega=omega, omegad_c=vecs[:, 5], ey_dot=ey_dot, ez_dot=ez_dot, vecs=vecs)
+                    omega=omega, omegad_c=self._zero_vectors if vecs is None else vecs[:, 5],
+                    ey_dot=ey_dot, ez_dot=ez_dot, vecs=vecs)
 
     def _rotary(self, k):
         """Section rotary inertia: mass blocks and convective vector (hinge rows, eta rows).
@@ -351,10 +359,13 @@ class RotorModel:
             lift = (u.aero_lift + u.aero_lift_cos * np.cos(psi) + u.aero_lift_sin * np.sin(psi))[:, None]
         else:
             lift = u.aero_lift
-        F_dir = lift * k["ey"] + u.aero_drag * k["ez"]                     # (nb, 3)
-        F_ext = (self.aero_w[None, :, None] * F_dir[:, None, :]
-                 - (p.gravity * self.mass)[None, :, None] * k["ey"][:, None, :])
-        F_tot = F_ext - self.mass[None, :, None] * k["a_c"]
+        loaded = bool(u.aero_lift or u.aero_drag or u.aero_lift_cos or u.aero_lift_sin)
+        F_tot = -self.mass[None, :, None] * k["a_c"]          # external minus inertial point forces
+        if loaded:
+            F_dir = lift * k["ey"] + u.aero_drag * k["ez"]                 # (nb, 3)
+            F_tot += self.aero_w[None, :, None] * F_dir[:, None, :]
+        if p.gravity:
+            F_tot -= (p.gravity * self.mass)[None, :, None] * k["ey"][:, None, :]
         Q_loc = (np.swapaxes(L.reshape(nb, 3 * g, nc), 1, 2) @ F_tot.reshape(nb, 3 * g, 1))[..., 0]
         if self._has_rotary:
             M_hh, M_he, Q_h, Q_e = self._rotary(k)
@@ -364,21 +375,23 @@ class RotorModel:
             M_loc[:, nh1:, nh1:] += self._RJR
             Q_loc[:, :nh1] += Q_h
             Q_loc[:, nh1:] += Q_e
-        Q_loc[:, nh1:] -= k["eta"] @ b.K.T + k["etad"] @ b.D.T
+        Q_loc[:, nh1:] -= k["eta"] @ b.K.T
+        if self._has_damping:
+            Q_loc[:, nh1:] -= k["etad"] @ b.D.T
         j = 1
         if self.flap_free:
             Q_loc[:, j] -= p.k_flap * k["phi"] + p.d_flap * k["phid"]
             j += 1
         if self.lag_free:
             Q_loc[:, j] -= p.k_lag * k["theta"] + p.d_lag * k["thetad"]
-        if u.aero_lift or u.aero_drag or u.aero_lift_cos or u.aero_lift_sin:
+        if loaded:
             # point velocity v = omega x s + s' - beta' r e^_z
             vel = (k["s"] @ np.swapaxes(k["W"], 1, 2) + k["sd"]
                    - (k["betad"] * p.hub_radius) * k["ez"][:, None, :])
             aero_power = np.sum(F_dir * (self.aero_w @ vel))
         else:
             aero_power = 0.0
-        k.update(F_ext=F_ext, F_tot=F_tot, M_loc=M_loc)
+        k.update(F_tot=F_tot, M_loc=M_loc)
         return M_loc, Q_loc, k, aero_power
 
     def solve(self, t, q, v, full=False):
