@@ -71,29 +71,9 @@ def cmd_simulate(args):
           f"({args.t_end / wall:.1f}x real time); wrote {csv_path}")
     if not args.no_plot:
         png = os.path.join(args.out, "paper_scene.png")
-        plot_series(series, png, title=f"paper scene: {p.n_blades} blades, {p.fidelity}")
+        from .plotting import plot_tip_panels
+        plot_tip_panels(series["time"], series, png, title=f"paper scene: {p.n_blades} blades, {p.fidelity}")
         print(f"wrote {png}")
-
-
-def plot_series(series, path, title=""):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    t = series["time"]
-    fig, ax = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
-    panels = [("tip_defl_y", "tip flap deflection [m]"), ("tip_defl_z", "tip lag deflection [m]"),
-              ("phi", "flap angle phi [rad]"), ("theta", "lag angle theta [rad]")]
-    for a, (k, lab) in zip(ax.ravel(), panels):
-        y = np.asarray(series[k])
-        a.plot(t, y[:, 0] if y.ndim > 1 else y)
-        a.set_ylabel(lab)
-        a.grid(True)
-    for a in ax[1]:
-        a.set_xlabel("time [s]")
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
 
 
 def cmd_campbell(args):

@@ -18,6 +18,7 @@ import time
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
 
 
 def main(argv=None):
@@ -30,6 +31,9 @@ def main(argv=None):
     if not os.path.exists(args.fmu):
         subprocess.run([sys.executable, os.path.join(ROOT, "build_fmu.py"), "--out", args.fmu], check=True)
     from fmpy import simulate_fmu
+    # imported before the FMU runs: pythonfmu loads the FMU's bundled copy of rotor_fmu
+    # into this interpreter unless the package is already there
+    from rotor_fmu.plotting import plot_tip_panels
 
     t0 = time.perf_counter()
     res = simulate_fmu(args.fmu, stop_time=args.t_end, step_size=args.dt, output_interval=args.dt,
@@ -44,22 +48,9 @@ def main(argv=None):
                header=",".join(names), comments="")
     print(f"FMU {args.fmu}: {args.t_end} s simulated in {wall:.2f} s wall "
           f"({args.t_end / wall:.1f}x real time); wrote {csv_path}")
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(2, 2, figsize=(10, 6), sharex=True)
-    for a, (k, lab) in zip(ax.ravel(), [("tip_defl_y", "tip flap deflection [m]"),
-                                        ("tip_defl_z", "tip lag deflection [m] (lead +)"),
-                                        ("phi", "flap angle [rad]"), ("theta", "lag angle [rad] (lead +)")]):
-        a.plot(res["time"], res[k])
-        a.set_ylabel(lab)
-        a.grid(True)
-    for a in ax[1]:
-        a.set_xlabel("time [s]")
-    fig.suptitle("paper scene through the FMU (blade 1): 4 blades, 36.63 rad/s, 35 kN thrust")
-    fig.tight_layout()
     png = os.path.join(args.out, "paper_scene.png")
-    fig.savefig(png, dpi=110)
+    plot_tip_panels(res["time"], {n: res[n] for n in names}, png,
+                    title="paper scene through the FMU (blade 1): 4 blades, 36.63 rad/s, 35 kN thrust")
     print(f"wrote {png}")
 
 
