@@ -80,7 +80,7 @@ def cmd_campbell(args):
     from .campbell import campbell
     p = RotorParameters(**parse_overrides(args.set))
     speeds = np.linspace(args.omega_min, args.omega_max, args.points)
-    rows, labels = campbell(p, speeds, args.modes)
+    rows, labels = campbell(p, speeds, args.modes, damped=args.damped)
     os.makedirs(args.out, exist_ok=True)
     path = os.path.join(args.out, "campbell.csv")
     with open(path, "w", newline="") as fh:
@@ -130,6 +130,8 @@ def main(argv=None):
     c.add_argument("--modes", type=int, default=6)
     c.add_argument("--out", default="out")
     c.add_argument("--no-plot", action="store_true")
+    c.add_argument("--damped", action="store_true",
+                   help="keep hinge dampers and structural damping (damped frequencies)")
     c.add_argument("set", nargs="*", help="parameter overrides name=value, e.g. fidelity=fe")
     args = ap.parse_args(argv)
     try:

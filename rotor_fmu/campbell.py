@@ -22,8 +22,14 @@ from .rotor import Inputs, RotorModel
 _H = 1e-30
 
 
-def blade_model(p: RotorParameters, omega: float) -> RotorModel:
-    """A one-blade, speed-driven copy of the rotor with the modal basis at ``omega``."""
+def blade_model(p: RotorParameters, omega: float, damped: bool = False) -> RotorModel:
+    """A one-blade, speed-driven copy of the rotor with the modal basis at ``omega``.
+
+    ``damped=False`` removes the hinge dampers and the structural damping: the classic
+    Campbell diagram of the conservative (gyroscopic) blade.
+    """
+    if not damped:
+        p = p.replace(d_flap=0.0, d_lag=0.0, structural_damping=0.0)
     single = p.replace(n_blades=1, drive="speed", gravity=0.0, omega0=float(omega),
                        modal_reference_speed=float(omega) if np.isnan(p.modal_reference_speed)
                        else p.modal_reference_speed, phi0=0.0, theta0=0.0,
@@ -99,9 +105,13 @@ def _labels(model: RotorModel, vectors):
     return names
 
 
-def frequencies(p: RotorParameters, omega: float, n_modes: int | None = None):
-    """Frequencies [rad/s] (ascending) and labels of the blade linearised at rotor speed ``omega``."""
-    model = blade_model(p, omega)
+def frequencies(p: RotorParameters, omega: float, n_modes: int | None = None, damped: bool = False):
+    """Frequencies [rad/s] (ascending) and labels of the blade linearised at rotor speed ``omega``.
+
+    Undamped by default (see :func:`blade_model`); with ``damped=True`` the damped
+    frequencies Im(lambda) of the oscillatory modes.
+    """
+    model = blade_model(p, omega, damped)
     if model.n_blade == 0:
         return np.zeros(0), []
     q, v = steady_state(model, omega)
@@ -121,11 +131,11 @@ def frequencies(p: RotorParameters, omega: float, n_modes: int | None = None):
     return freq, labels
 
 
-def campbell(p: RotorParameters, speeds, n_modes: int = 6):
+def campbell(p: RotorParameters, speeds, n_modes: int = 6, damped: bool = False):
     """Rows (omega, f_1..f_n) [rad/s] and the labels at each speed."""
     rows, labels = [], []
     for om in speeds:
-        f, lab = frequencies(p, om, n_modes)
+        f, lab = frequencies(p, om, n_modes, damped)
         rows.append(np.concatenate([[om], f, np.full(n_modes - f.size, np.nan)]))
         labels.append(lab)
     return np.array(rows), labels
