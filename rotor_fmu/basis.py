@@ -172,17 +172,13 @@ def _static_corrections(model, K, nh):
     augmentation: the root bending that a few modes miss next to a soft hinge)."""
     from .rotor import Inputs
     q, v = model.initial_state()
-    saved, saved_g = model.inputs, model.p.gravity
     out = []
-    try:
-        model.p.gravity = 0.0
+    with model.unloaded():
         for load in (Inputs(aero_lift=1.0), Inputs(aero_drag=1.0)):
             model.inputs = load
             Q = model.blade_terms(0.0, q, v)[1][0, 1:]
             # least squares: a free hinge without spring at rest has no static stiffness
             out.append(np.linalg.lstsq(K, Q, rcond=None)[0][nh:])
-    finally:
-        model.inputs, model.p.gravity = saved, saved_g
     return np.array(out).T
 
 

@@ -49,23 +49,13 @@ def steady_state(model: RotorModel, omega: float, iterations: int = 20):
         Q = model.blade_terms(0.0, q, v)[1][0, 1:].real
         if np.max(np.abs(Q)) < 1e-9 * (1 + np.max(np.abs(Q))) or n == 0:
             break
-        K = _jacobian_q(model, q, v)
+        K = model.blade_stiffness(q, v)
         dq = np.linalg.lstsq(K, Q, rcond=None)[0]  # a free hinge without spring at rest is singular
         q = q.copy()
         q[1:] += dq
         if np.max(np.abs(dq)) < 1e-14:
             break
     return q, v
-
-
-def _jacobian_q(model, q, v):
-    n = model.n_blade
-    cols = []
-    for j in range(n):  # set-up, not the right-hand side
-        z = q.astype(complex)
-        z[1 + j] += 1j * _H
-        cols.append(model.blade_terms(0.0, z, v.astype(complex))[1][0, 1:].imag / _H)
-    return -np.array(cols).T
 
 
 def state_matrix(model: RotorModel, q, v):

@@ -169,9 +169,9 @@ class GeneralizedAlpha(Integrator):
         """Forward-difference df/dq and df/dv at (t, q, v).
 
         When the system declares ``jacobian_groups`` (the rotor: one group per blade
-        coordinate index, perturbed on every blade at once), each group costs one
-        evaluation and the entries coupling different blades (through the hub's
-        reaction only) are dropped: a cheaper iteration matrix for modified Newton.
+        coordinate index, perturbed on every blade at once), each group costs two
+        evaluations (q and q') and the entries coupling different blades (through the
+        hub's reaction only) are dropped: a cheaper iteration matrix for modified Newton.
         """
         n = self.n_q
         groups = getattr(self.system, "jacobian_groups", None)
@@ -181,18 +181,18 @@ class GeneralizedAlpha(Integrator):
         f_q = np.zeros((n, n))
         f_v = np.zeros((n, n))
         for cols in groups:  # set-up of the iteration matrix, not the right-hand side
-            for base, out, other in ((q, f_q, v), (v, f_v, q)):
+            for wrt_q, out in ((True, f_q), (False, f_v)):
+                base = q if wrt_q else v
                 d = 1e-7 * np.maximum(1.0, np.abs(base[cols]))
                 pert = base.copy()
                 pert[cols] += d
-                f = self._solve(t, pert, v)[0] if base is q else self._solve(t, q, pert)[0]
+                f = self._solve(t, pert, v)[0] if wrt_q else self._solve(t, q, pert)[0]
                 df = f - f0
                 if cols.size == 1:
                     out[:, cols[0]] = df / d[0]
                 else:
                     # rows of blade k respond to the perturbation of blade k's coordinate
-                    rows = owner(cols)
-                    for c, r, dc in zip(cols, rows, d):
+                    for c, r, dc in zip(cols, owner(cols), d):
                         out[r, c] = df[r] / dc
         self.n_jac += 1
         self.jac = (f_q, f_v)
@@ -263,13 +263,16 @@ class GeneralizedAlpha(Integrator):
         am, af, g, b = self.am, self.af, self.gamma, self.beta
         c = (1 - af) / (1 - am)
         cq, cv = h * h * b * c, h * g * c
+
+        def update(a1):  # algorithmic acceleration, coordinates and rates at a_{n+1} = a1
+            ab1 = ((1 - af) * a1 + af * a_n - am * ab_n) / (1 - am)
+            return ab1, q_pred + h * h * b * ab1, v_pred + h * g * ab1
+
         a1 = a_guess.copy()
         last = None
         previous = np.inf
         for it in range(self.max_iter):
-            ab1 = ((1 - af) * a1 + af * a_n - am * ab_n) / (1 - am)
-            q1 = q_pred + h * h * b * ab1
-            v1 = v_pred + h * g * ab1
+            ab1, q1, v1 = update(a1)
             f, P1 = self._solve(t1, q1, v1)
             res = a1 - f
             if not np.all(np.isfinite(res)):
@@ -285,12 +288,9 @@ class GeneralizedAlpha(Integrator):
             if size <= 1.0 or stagnant:
                 # slow convergence: the iteration matrix is out of date, refresh next step
                 self._stale = it >= 6
-                ab1 = ((1 - af) * a1 + af * a_n - am * ab_n) / (1 - am)
-                q1 = q_pred + h * h * b * ab1
-                v1 = v_pred + h * g * ab1
                 # the powers are those of the last evaluation: a changed by less than
                 # the Newton tolerance since
-                return (a1, ab1, q1, v1, P1), last
+                return (a1,) + update(a1) + (P1,), last
         return None, last
 
 

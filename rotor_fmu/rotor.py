@@ -33,6 +33,7 @@ of rotation).
 """
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass
 
@@ -471,9 +472,30 @@ class RotorModel:
             Qv = Qv + np.concatenate([Q_h, Q_e], axis=1)
         return np.concatenate([[Qv[:, 0].sum()], Qv[:, 1:].ravel()])
 
+    @contextlib.contextmanager
+    def unloaded(self):
+        """No inputs and no gravity inside the block (linearisation about the spinning blade)."""
+        saved, saved_g = self.inputs, self.p.gravity
+        self.inputs, self.p.gravity = Inputs(), 0.0
+        try:
+            yield self
+        finally:
+            self.inputs, self.p.gravity = saved, saved_g
+
+    def blade_stiffness(self, q, v):
+        """K = -dQ/dq of blade 1's coordinates (hinges, eta) at (q, q'), by complex step
+        (exact to round-off; the assembly is complex-safe)."""
+        h = 1e-30
+        cols = []
+        for j in range(self.n_blade):  # linearisation at set-up, not the right-hand side
+            z = q.astype(complex)
+            z[1 + j] += 1j * h
+            cols.append(self.blade_terms(0.0, z, v.astype(complex))[1][0, 1:].imag / h)
+        return -np.array(cols).T
+
     def blade_matrices(self, omega):
         """Mass and linearised stiffness of blade 1's coordinates (hinges, eta) at rest in the
-        frame spinning at ``omega``: M(q0) and K_lin = -dQ/dq (complex step), symmetrised.
+        frame spinning at ``omega``: M(q0) and K_lin = -dQ/dq, symmetrised.
 
         K_lin holds the elastic stiffness, the hinge springs, the centrifugal stiffening
         and the in-plane softening; inputs and gravity are off.
@@ -482,19 +504,8 @@ class RotorModel:
         v[0] = omega
         n = self.n_blade
         M = self.mass_matrix(q)[1:1 + n, 1:1 + n].real
-        h = 1e-30
-        saved, saved_g = self.inputs, self.p.gravity
-        self.inputs = Inputs()
-        try:
-            self.p.gravity = 0.0
-            cols = []
-            for j in range(n):  # linearisation at set-up, not the right-hand side
-                z = q.astype(complex)
-                z[1 + j] += 1j * h
-                cols.append(self.blade_terms(0.0, z, v.astype(complex))[1][0, 1:])
-        finally:
-            self.inputs, self.p.gravity = saved, saved_g
-        K = -np.array(cols).imag.T / h
+        with self.unloaded():
+            K = self.blade_stiffness(q, v)
         return 0.5 * (M + M.T), 0.5 * (K + K.T)
 
     # ----------------------------------------------------------------- outputs
