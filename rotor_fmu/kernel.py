@@ -135,8 +135,11 @@ def open_library(path):
     lib.rk_radau_advance.argtypes = [vp, vp, vp, ctypes.c_double, vp, ctypes.c_double, vp, ctypes.c_char_p,
                                      ctypes.c_int]
     lib.rk_energy_residuals.argtypes = [vp, vp, vp, vp, ctypes.c_double, vp]
+    optional = [f for f in ("rk_ga_lu_solve",) if hasattr(lib, f)]   # absent from older builds (benchmarks)
+    for f in optional:
+        getattr(lib, f).argtypes = [vp, vp, vp]
     for f in ("rk_energy_residuals", "rk_radau_advance", "rk_blade_terms", "rk_solve", "rk_body_energies", "rk_outputs", "rk_ga_advance",
-              "rk_rk4_advance", "rk_colored_jacobian"):
+              "rk_rk4_advance", "rk_colored_jacobian", *optional):
         getattr(lib, f).restype = ctypes.c_int
     return lib
 
@@ -439,6 +442,14 @@ class CompiledGeneralizedAlpha(_integ.GeneralizedAlpha):
         m.piv, m.counters = _ptr(self._piv, _i32), _ptr(self._counters, _i64)
         self._msg = ctypes.create_string_buffer(512)
         self._cfg_addr, self._cmem_addr = ctypes.addressof(self._cfg), ctypes.addressof(self._cmem)
+
+    def solve_iteration_matrix(self, r):
+        """S^-1 r with the iteration matrix the kernel factorised last (dense, or by the blocks
+        of its block lower-triangular pattern: ``rk_ga_lu_solve``)."""
+        x = _c(r).copy()
+        if self.system._lib.rk_ga_lu_solve(self.system._handle_v, self._cmem_addr, x.ctypes.data) != 0:
+            raise RuntimeError("no factorised iteration matrix is held")
+        return x
 
     # counters live in the kernel's array
     def _counts(self):

@@ -43,6 +43,8 @@ CONFIGS = {
     "fe-locked-speed": dict(fidelity="fe", n_elements=2, flap_hinge="locked", lag_hinge="locked", drive="speed",
                             hub_radius=0.0, nominal_speed=0.0),
     "fe-linear": dict(fidelity="fe", n_elements=2, stiffening=False, gravity=0.0, n_blades=2),
+    # one blade: its Jacobian group writes whole columns, the iteration matrix is factorised dense
+    "modal-one-blade": dict(fidelity="modal", n_blades=1, n_modes=2),
     # quasi-steady aerodynamics (inputs: AERO_INPUTS) and the elastic hub
     "rigid-qs-hover": dict(fidelity="rigid", aero_model="quasi-steady"),
     "rigid-qs-climb-hub": dict(fidelity="rigid", aero_model="quasi-steady", hub_support="elastic"),
@@ -222,7 +224,7 @@ def _load_scale(m, key):
     return arm * float(np.sum(m.mass)) * m.rate_scale ** 2 * m.p.radius
 
 
-@pytest.mark.parametrize("name", ["rigid", "modal", "fe-locked-speed", "rigid-qs-climb-hub", "modal-qs-cyclic-twist",
+@pytest.mark.parametrize("name", ["rigid", "modal", "modal-one-blade", "fe-locked-speed", "rigid-qs-climb-hub", "modal-qs-cyclic-twist",
                                   "modal-hub-speed", "fe-qs-hub-twist"])
 def test_jacobian_and_iteration_matrix_match_numpy(name):
     m = model(name)
@@ -255,18 +257,16 @@ def test_jacobian_and_iteration_matrix_match_numpy(name):
         y = _start(m, np.random.default_rng(7), size=1e-4)
     ga.reset(0.0, y)
     ga.advance(0.0, y, 1e-4)                 # factorises S(h) = I - b' h^2 f_q - g' h f_v in the kernel
-    lu = ga._lu.copy()
     n = m.n_q
-    L = np.tril(lu, -1) + np.eye(n)
-    U = np.triu(lu)
-    P = np.eye(n)
-    for k, p in enumerate(ga._piv):
-        P[[k, p]] = P[[p, k]]
     hh = ga._scal[2]
     c = (1 - ga.af) / (1 - ga.am)
     f_q, f_v = ga._f_q, ga._f_v
     S_ref = np.eye(n) - ga.beta * hh * hh * c * f_q - ga.gamma * hh * c * f_v
-    assert rel(P.T @ L @ U, S_ref) < TOL
+    # several blades: the grouped Jacobian's block lower-triangular pattern, factorised by blocks
+    assert ga._scal[5] == (2.0 if m.n_blades > 1 else 1.0)
+    X = np.column_stack([ga.solve_iteration_matrix(e) for e in np.eye(n)])
+    assert rel(S_ref @ X, np.eye(n)) < TOL
+    assert rel(X, np.linalg.inv(S_ref)) < 1e-10
     assert S.shape == (n, n)
 
 

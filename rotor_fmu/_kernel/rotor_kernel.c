@@ -1560,54 +1560,58 @@ int rk_outputs(rk_model *m, double t, const double *u, const double *q, const do
 }
 
 /* ------------------------------------------------------------------ dense LU (partial pivoting) */
-RK_HOT static int lu_factor(double *A, int32_t *piv, int n)
+/* A is k x k with row stride lda (a block of a larger matrix when lda > k); piv local */
+RK_HOT static int lu_factor_ld(double *A, int lda, int32_t *piv, int n)
 {
     for (int k = 0; k < n; k++) {
         int p = k;
-        double best = fabs(A[(size_t)k * n + k]);
+        double best = fabs(A[(size_t)k * lda + k]);
         for (int i = k + 1; i < n; i++) {
-            double x = fabs(A[(size_t)i * n + k]);
+            double x = fabs(A[(size_t)i * lda + k]);
             if (x > best) { best = x; p = i; }
         }
         piv[k] = p;
         if (p != k)
             for (int j = 0; j < n; j++) {
-                double t = A[(size_t)k * n + j];
-                A[(size_t)k * n + j] = A[(size_t)p * n + j];
-                A[(size_t)p * n + j] = t;
+                double t = A[(size_t)k * lda + j];
+                A[(size_t)k * lda + j] = A[(size_t)p * lda + j];
+                A[(size_t)p * lda + j] = t;
             }
-        double d = A[(size_t)k * n + k];
+        double d = A[(size_t)k * lda + k];
         if (d == 0.0) continue;        /* singular: the solve gives inf/nan, caught as a failure */
         double inv = 1.0 / d;
         for (int i = k + 1; i < n; i++) {
-            double *Ai = A + (size_t)i * n;
+            double *Ai = A + (size_t)i * lda;
             double l = Ai[k] * inv;
             Ai[k] = l;
             if (l == 0.0) continue;
-            const double *Ak = A + (size_t)k * n;
+            const double *Ak = A + (size_t)k * lda;
             for (int j = k + 1; j < n; j++) Ai[j] -= l * Ak[j];
         }
     }
     return RK_OK;
 }
 
-RK_HOT static void lu_solve(const double *A, const int32_t *piv, int n, double *x)
+RK_HOT static void lu_solve_ld(const double *A, int lda, const int32_t *piv, int n, double *x)
 {
     for (int k = 0; k < n; k++)
         if (piv[k] != k) { double t = x[k]; x[k] = x[piv[k]]; x[piv[k]] = t; }
     for (int i = 0; i < n; i++) {
-        const double *Ai = A + (size_t)i * n;
+        const double *Ai = A + (size_t)i * lda;
         double s = x[i];
         for (int k = 0; k < i; k++) s -= Ai[k] * x[k];
         x[i] = s;
     }
     for (int i = n - 1; i >= 0; i--) {
-        const double *Ai = A + (size_t)i * n;
+        const double *Ai = A + (size_t)i * lda;
         double s = x[i];
         for (int k = i + 1; k < n; k++) s -= Ai[k] * x[k];
         x[i] = s / Ai[i];
     }
 }
+
+static int lu_factor(double *A, int32_t *piv, int n) { return lu_factor_ld(A, n, piv, n); }
+static void lu_solve(const double *A, const int32_t *piv, int n, double *x) { lu_solve_ld(A, n, piv, n, x); }
 
 static void fail(char *msg, int msglen, const char *fmt, ...)
 {
@@ -1697,6 +1701,86 @@ typedef struct {
 
 enum { S_HPREV = 0, S_HNEXT, S_LUH, S_JAC, S_FRESH, S_LUOK };
 
+/* The iteration matrix of the grouped Jacobian (rk_colored_jacobian, RotorModel.jacobian_owner):
+ * a blade's perturbation is credited to its own blade's rows only, so with the hub coordinates
+ * H (beta and the hub translations) and the blades B_1..B_nb
+ *     S = [[S_HH, 0], [S_BH, diag(S_11 .. S_nbnb)]]      (block lower triangular),
+ * factorised as S_HH and the nb blade blocks (each with its own partial pivoting), in place;
+ * the solve is x_H = S_HH^-1 r_H, then x_k = S_kk^-1 (r_k - S_kH x_H).  About 4 (13^3) instead
+ * of 53^3 operations on the paper rotor.  The same solution as the dense LU to round-off:
+ * det S = det S_HH prod det S_kk, so S is singular exactly when a block is. */
+static void hub_index(const rk_model *m, int *idx)
+{
+    idx[0] = 0;
+    for (int i = 0; i < m->nhub; i++) idx[1 + i] = m->nq - m->nhub + i;
+}
+
+static int ga_block_pattern(const rk_model *m, const double *S)
+{
+    int nq = m->nq, nb = m->s.nb, nbl = m->nblade, hidx[3];
+    if (nb < 2 || m->nhub > 2) return 0;       /* one blade: its group writes whole columns */
+    hub_index(m, hidx);
+    for (int k = 0; k < nb; k++) {
+        int o = 1 + k * nbl;
+        for (int i = 0; i <= m->nhub; i++)       /* hub rows, blade k's columns */
+            for (int j = 0; j < nbl; j++)
+                if (S[(size_t)hidx[i] * nq + o + j] != 0.0) return 0;
+        for (int l = 0; l < nb; l++) {           /* blade k's rows, blade l's columns */
+            if (l == k) continue;
+            int ol = 1 + l * nbl;
+            for (int i = 0; i < nbl; i++)
+                for (int j = 0; j < nbl; j++)
+                    if (S[(size_t)(o + i) * nq + ol + j] != 0.0) return 0;
+        }
+    }
+    return 1;
+}
+
+/* the hub block S_HH (at most 3 x 3) gathered, factorised and stored back at its places */
+static void ga_block_factor(const rk_model *m, double *S, int32_t *piv)
+{
+    int nq = m->nq, nb = m->s.nb, nbl = m->nblade, nh = 1 + m->nhub, hidx[3];
+    double Hh[9];
+    int32_t hp[3];
+    hub_index(m, hidx);
+    for (int i = 0; i < nh; i++)
+        for (int j = 0; j < nh; j++) Hh[i * nh + j] = S[(size_t)hidx[i] * nq + hidx[j]];
+    lu_factor_ld(Hh, nh, hp, nh);
+    for (int i = 0; i < nh; i++) {
+        piv[hidx[i]] = hp[i];
+        for (int j = 0; j < nh; j++) S[(size_t)hidx[i] * nq + hidx[j]] = Hh[i * nh + j];
+    }
+    for (int k = 0; k < nb; k++) {
+        int o = 1 + k * nbl;
+        lu_factor_ld(S + (size_t)o * nq + o, nq, piv + o, nbl);
+    }
+}
+
+static void ga_block_solve(const rk_model *m, const double *S, const int32_t *piv, double *x)
+{
+    int nq = m->nq, nb = m->s.nb, nbl = m->nblade, nh = 1 + m->nhub, hidx[3];
+    double Hh[9], xh[3];
+    int32_t hp[3];
+    hub_index(m, hidx);
+    for (int i = 0; i < nh; i++) {
+        hp[i] = piv[hidx[i]];
+        xh[i] = x[hidx[i]];
+        for (int j = 0; j < nh; j++) Hh[i * nh + j] = S[(size_t)hidx[i] * nq + hidx[j]];
+    }
+    lu_solve_ld(Hh, nh, hp, nh, xh);
+    for (int i = 0; i < nh; i++) x[hidx[i]] = xh[i];
+    for (int k = 0; k < nb; k++) {
+        int o = 1 + k * nbl;
+        for (int i = 0; i < nbl; i++) {
+            const double *Si = S + (size_t)(o + i) * nq;
+            double s = x[o + i];
+            for (int j = 0; j < nh; j++) s -= Si[hidx[j]] * xh[j];
+            x[o + i] = s;
+        }
+        lu_solve_ld(S + (size_t)o * nq + o, nq, piv + o, nbl, x + o);
+    }
+}
+
 static void ga_factor(ga_ctx *x, double h)
 {
     const rk_ga_config *c = x->c;
@@ -1708,9 +1792,28 @@ static void ga_factor(ga_ctx *x, double h)
     for (size_t i = 0; i < (size_t)n * n; i++) S[i] = -cq * fq[i] - cv * fv[i];
     /* np.eye(n) - cq f_q - cv f_v: the diagonal as (1 - cq fq) - cv fv */
     for (int i = 0; i < n; i++) S[(size_t)i * n + i] = (1.0 - cq * fq[(size_t)i * n + i]) - cv * fv[(size_t)i * n + i];
-    lu_factor(S, x->mem->piv, n);
+    if (ga_block_pattern(x->m, S)) {
+        ga_block_factor(x->m, S, x->mem->piv);
+        x->mem->scal[S_LUOK] = 2.0;
+    } else {
+        lu_factor(S, x->mem->piv, n);
+        x->mem->scal[S_LUOK] = 1.0;
+    }
     x->mem->scal[S_LUH] = h;
-    x->mem->scal[S_LUOK] = 1.0;
+}
+
+/* x <- S^-1 x with the factors ga_factor left (dense, or the blocks of ga_block_factor) */
+static void ga_lu_solve(const rk_model *m, const rk_ga_memory *mem, double *x)
+{
+    if (mem->scal[S_LUOK] == 2.0) ga_block_solve(m, mem->lu, mem->piv, x);
+    else lu_solve(mem->lu, mem->piv, m->nq, x);
+}
+
+int rk_ga_lu_solve(const rk_model *m, const rk_ga_memory *mem, double *x)
+{
+    if (mem->scal[S_LUOK] == 0.0) return RK_ERROR;
+    ga_lu_solve(m, mem, x);
+    return RK_OK;
 }
 
 static void error_scale(const rk_ga_config *c, const double *qo, const double *qn, int n, double *out)
@@ -1746,7 +1849,7 @@ static int ga_newton(ga_ctx *x, double t1, const double *q_n, const double *q_pr
             snprintf(x->reason, sizeof x->reason, "non-finite residual at t = %.6g s", t1);
             return 0;
         }
-        lu_solve(x->mem->lu, x->mem->piv, n, res);
+        ga_lu_solve(x->m, x->mem, res);
         error_scale(c, q_n, q1, n, sc);
         double size = 0.0;
         for (int i = 0; i < n; i++) {
@@ -1834,7 +1937,7 @@ static int ga_step(ga_ctx *x, double t, double *y, double h, double *err_out, ch
     if (!ok) return ST_NEWTON;
     double ch = c->error_constant * h * h;
     for (int i = 0; i < n; i++) est[i] = ab1[i] - ab_n[i];
-    lu_solve(mem->lu, mem->piv, n, est);
+    ga_lu_solve(x->m, mem, est);
     error_scale(c, q, q1, n, sc);
     double err = 0.0;
     int bad = 0;

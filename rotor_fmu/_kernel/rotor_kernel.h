@@ -105,6 +105,10 @@ typedef struct {
 
 int rk_ga_advance(rk_model *m, const rk_ga_config *c, const double *u, double t, double *y, double h,
                   rk_ga_memory *mem, char *msg, int msglen);
+/* x <- S^-1 x with the iteration matrix S = I - b' h^2 f_q - g' h f_v factorised in mem (by the
+ * last rk_ga_advance; dense, or by blocks when S has the grouped Jacobian's block lower-triangular
+ * pattern: scal[5] = 1 or 2); RK_ERROR if no factorisation is held (scal[5] = 0) */
+int rk_ga_lu_solve(const rk_model *m, const rk_ga_memory *mem, double *x);
 
 /* one explicit RK4 communication interval (rotor_fmu.integrators.RK4) */
 int rk_rk4_advance(rk_model *m, const double *u, double t, double *y, double h, double max_step,
