@@ -15,10 +15,12 @@ class plain_c_build_ext(build_ext):
         return []
 
 
+# -Wno-psabi: the kernel's 4-double vectors (GCC vector extension) have no AVX registers in the
+# baseline clone; they never cross a function boundary (always_inline helpers), so no ABI is involved
 setup(
     ext_modules=[Extension("rotor_fmu._rotor_kernel", sources=["rotor_fmu/_kernel/rotor_kernel.c"],
                            depends=["rotor_fmu/_kernel/rotor_kernel.h"],
-                           extra_compile_args=["-O3", "-std=c99", "-fno-math-errno", "-fopenmp-simd"],
+                           extra_compile_args=["-O3", "-std=c99", "-fno-math-errno", "-fopenmp-simd", "-Wno-psabi"],
                            libraries=["m"], optional=True)],
     cmdclass={"build_ext": plain_c_build_ext},
 )

@@ -37,6 +37,13 @@ __asm__(".symver pow,pow@GLIBC_2.2.5");
 #endif
 
 /* ------------------------------------------------------------------ the model */
+/* four doubles as one value (GCC vector extension: AVX registers in the x86-64-v3 clone, pairs
+ * of SSE2 registers in the baseline one); loads and stores need no alignment */
+typedef double v4d __attribute__((vector_size(32)));
+typedef double v4du __attribute__((vector_size(32), aligned(8)));
+static inline __attribute__((always_inline)) v4d load4(const double *p) { return *(const v4du *)p; }
+static inline __attribute__((always_inline)) void store4(double *p, v4d x) { *(v4du *)p = x; }
+
 struct rk_model {
     rk_spec s;                 /* pointers into own copies */
     int nh, nblade, nc, nq, nh1;
@@ -331,17 +338,25 @@ RK_HOT static void point_kinematics(rk_model *m, const double *kn, double betad,
     double r = p->hub_radius;
     const double *ex = kn + K_EX, *ez = kn + K_EZ, *om = kn + K_OM, *omd = kn + K_OMD;
     double *restrict HE = m->HEs, *restrict HD = m->HDs;
-    if (n > 0) {
-        const double *restrict H0 = m->HJ;
-        double e = eta[0], ed = etad[0];
-#pragma omp simd
-        for (size_t k = 0; k < gn; k++) { HE[k] = e * H0[k]; HD[k] = ed * H0[k]; }
+    /* H eta and H eta' (n, g): blocks of 16 entries summed over j in vector registers (one load
+     * of H per two products; the sums run in the order of j, as without the blocking) */
+    size_t k0 = 0;
+    for (; k0 + 16 <= gn; k0 += 16) {
+        v4d e0 = {0, 0, 0, 0}, e1 = e0, e2 = e0, e3 = e0, d0 = e0, d1 = e0, d2 = e0, d3 = e0;
+        for (int j = 0; j < n; j++) {
+            const double *Hj = m->HJ + (size_t)j * gn + k0;
+            v4d h0 = load4(Hj), h1 = load4(Hj + 4), h2 = load4(Hj + 8), h3 = load4(Hj + 12);
+            double e = eta[j], ed = etad[j];
+            e0 += e * h0; e1 += e * h1; e2 += e * h2; e3 += e * h3;
+            d0 += ed * h0; d1 += ed * h1; d2 += ed * h2; d3 += ed * h3;
+        }
+        store4(HE + k0, e0); store4(HE + k0 + 4, e1); store4(HE + k0 + 8, e2); store4(HE + k0 + 12, e3);
+        store4(HD + k0, d0); store4(HD + k0 + 4, d1); store4(HD + k0 + 8, d2); store4(HD + k0 + 12, d3);
     }
-    for (int j = 1; j < n; j++) {
-        const double *restrict Hj = m->HJ + (size_t)j * gn;
-        double e = eta[j], ed = etad[j];
-#pragma omp simd
-        for (size_t k = 0; k < gn; k++) { HE[k] += e * Hj[k]; HD[k] += ed * Hj[k]; }
+    for (size_t k = k0; k < gn; k++) {
+        double se = 0.0, sd = 0.0;
+        for (int j = 0; j < n; j++) { double h = m->HJ[(size_t)j * gn + k]; se += eta[j] * h; sd += etad[j] * h; }
+        HE[k] = se; HD[k] = sd;
     }
     double *restrict s0 = m->s3, *restrict s1 = s0 + g, *restrict s2 = s1 + g;
     double *restrict d0 = m->sd3, *restrict d1 = d0 + g, *restrict d2 = d1 + g, *restrict hdd = m->hdd;
@@ -1740,8 +1755,8 @@ static int ga_block_pattern(const rk_model *m, const double *S)
 static void ga_block_factor(const rk_model *m, double *S, int32_t *piv)
 {
     int nq = m->nq, nb = m->s.nb, nbl = m->nblade, nh = 1 + m->nhub, hidx[3];
-    double Hh[9];
-    int32_t hp[3];
+    double Hh[9] = {0};
+    int32_t hp[3] = {0};
     hub_index(m, hidx);
     for (int i = 0; i < nh; i++)
         for (int j = 0; j < nh; j++) Hh[i * nh + j] = S[(size_t)hidx[i] * nq + hidx[j]];
@@ -1759,8 +1774,8 @@ static void ga_block_factor(const rk_model *m, double *S, int32_t *piv)
 static void ga_block_solve(const rk_model *m, const double *S, const int32_t *piv, double *x)
 {
     int nq = m->nq, nb = m->s.nb, nbl = m->nblade, nh = 1 + m->nhub, hidx[3];
-    double Hh[9], xh[3];
-    int32_t hp[3];
+    double Hh[9] = {0}, xh[3] = {0};
+    int32_t hp[3] = {0};
     hub_index(m, hidx);
     for (int i = 0; i < nh; i++) {
         hp[i] = piv[hidx[i]];
