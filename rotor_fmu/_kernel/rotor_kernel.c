@@ -54,6 +54,7 @@ struct rk_model {
     double *sp, *sd, *L, *F;                        /* (g 3), (g 3), (g 3 nc), (g 3) */
     double *Mall, *Qall, *aero;                     /* (nb nc nc), (nb nc), (nb) */
     double *X0, *X1, *chol;                         /* (nblade), (nblade), (nblade^2) */
+    int block_lu;                                   /* chol holds an LU (not a Cholesky) factor */
     double *Dm;                                     /* (n n) damping at the current speed */
     double *kin;                                    /* per blade frame vectors (nb KIN) */
     double *A, *Adot;                               /* (nb 9) turned inertia */
@@ -330,6 +331,41 @@ static void frame(const rk_model *m, double betad, double phi, double theta, dou
  *   a_c = omega'_c x s + omega x (omega x s) + 2 omega x s' - e_x eta'^T H eta' - beta'^2 r e^_x
  * The AoS copies sp, sd (g 3) are kept for the aerodynamic power and the outputs; L (g 3 nc)
  * only when want_L is set. */
+/* ox[k] = sum_j x_j A[j stride + k], oy[k] = sum_j y_j A[j stride + k] for k < len (A: n slabs of len):
+ * blocks of 16 and then 4 entries summed over j in vector registers (one load of A per two
+ * products; the sums run in the order of j, as the plain loop's) */
+static inline __attribute__((always_inline)) void combine2(const double *restrict A, size_t stride, int n,
+                                                           const double *x, const double *y, size_t len,
+                                                           double *restrict ox, double *restrict oy)
+{
+    size_t k0 = 0;
+    for (; k0 + 16 <= len; k0 += 16) {
+        v4d e0 = {0, 0, 0, 0}, e1 = e0, e2 = e0, e3 = e0, d0 = e0, d1 = e0, d2 = e0, d3 = e0;
+        for (int j = 0; j < n; j++) {
+            const double *Aj = A + (size_t)j * stride + k0;
+            v4d h0 = load4(Aj), h1 = load4(Aj + 4), h2 = load4(Aj + 8), h3 = load4(Aj + 12);
+            double e = x[j], d = y[j];
+            e0 += e * h0; e1 += e * h1; e2 += e * h2; e3 += e * h3;
+            d0 += d * h0; d1 += d * h1; d2 += d * h2; d3 += d * h3;
+        }
+        store4(ox + k0, e0); store4(ox + k0 + 4, e1); store4(ox + k0 + 8, e2); store4(ox + k0 + 12, e3);
+        store4(oy + k0, d0); store4(oy + k0 + 4, d1); store4(oy + k0 + 8, d2); store4(oy + k0 + 12, d3);
+    }
+    for (; k0 + 4 <= len; k0 += 4) {
+        v4d e0 = {0, 0, 0, 0}, d0 = e0;
+        for (int j = 0; j < n; j++) {
+            v4d h0 = load4(A + (size_t)j * stride + k0);
+            e0 += x[j] * h0; d0 += y[j] * h0;
+        }
+        store4(ox + k0, e0); store4(oy + k0, d0);
+    }
+    for (; k0 < len; k0++) {
+        double se = 0.0, sd = 0.0;
+        for (int j = 0; j < n; j++) { double h = A[(size_t)j * stride + k0]; se += x[j] * h; sd += y[j] * h; }
+        ox[k0] = se; oy[k0] = sd;
+    }
+}
+
 RK_HOT static void point_kinematics(rk_model *m, const double *kn, double betad, const double *eta, const double *etad)
 {
     const rk_spec *p = &m->s;
@@ -338,26 +374,7 @@ RK_HOT static void point_kinematics(rk_model *m, const double *kn, double betad,
     double r = p->hub_radius;
     const double *ex = kn + K_EX, *ez = kn + K_EZ, *om = kn + K_OM, *omd = kn + K_OMD;
     double *restrict HE = m->HEs, *restrict HD = m->HDs;
-    /* H eta and H eta' (n, g): blocks of 16 entries summed over j in vector registers (one load
-     * of H per two products; the sums run in the order of j, as without the blocking) */
-    size_t k0 = 0;
-    for (; k0 + 16 <= gn; k0 += 16) {
-        v4d e0 = {0, 0, 0, 0}, e1 = e0, e2 = e0, e3 = e0, d0 = e0, d1 = e0, d2 = e0, d3 = e0;
-        for (int j = 0; j < n; j++) {
-            const double *Hj = m->HJ + (size_t)j * gn + k0;
-            v4d h0 = load4(Hj), h1 = load4(Hj + 4), h2 = load4(Hj + 8), h3 = load4(Hj + 12);
-            double e = eta[j], ed = etad[j];
-            e0 += e * h0; e1 += e * h1; e2 += e * h2; e3 += e * h3;
-            d0 += ed * h0; d1 += ed * h1; d2 += ed * h2; d3 += ed * h3;
-        }
-        store4(HE + k0, e0); store4(HE + k0 + 4, e1); store4(HE + k0 + 8, e2); store4(HE + k0 + 12, e3);
-        store4(HD + k0, d0); store4(HD + k0 + 4, d1); store4(HD + k0 + 8, d2); store4(HD + k0 + 12, d3);
-    }
-    for (size_t k = k0; k < gn; k++) {
-        double se = 0.0, sd = 0.0;
-        for (int j = 0; j < n; j++) { double h = m->HJ[(size_t)j * gn + k]; se += eta[j] * h; sd += etad[j] * h; }
-        HE[k] = se; HD[k] = sd;
-    }
+    combine2(m->HJ, gn, n, eta, etad, gn, HE, HD);
     double *restrict s0 = m->s3, *restrict s1 = s0 + g, *restrict s2 = s1 + g;
     double *restrict d0 = m->sd3, *restrict d1 = d0 + g, *restrict d2 = d1 + g, *restrict hdd = m->hdd;
     double *restrict X = m->X;
@@ -518,15 +535,8 @@ RK_HOT static void rotary(rk_model *m, int b, const double *kn, double betad, co
     /* section rotations theta_g = R_g eta, theta'_g = R_g eta' over the g points */
     size_t gs = (size_t)g;
     double *restrict th = m->th3, *restrict thd = m->thd3;
-    for (size_t k = 0; k < 3 * gs; k++) th[k] = thd[k] = 0.0;
     for (int a = 0; a < 3; a++)
-        for (int j = 0; j < n; j++) {
-            const double *restrict Rj = m->RT + ((size_t)a * n + j) * gs;
-            double *restrict ta = th + a * gs, *restrict tda = thd + a * gs;
-            double e = eta[j], ed = etad[j];
-#pragma omp simd
-            for (int gi = 0; gi < g; gi++) { ta[gi] += e * Rj[gi]; tda[gi] += ed * Rj[gi]; }
-        }
+        combine2(m->RT + (size_t)a * n * gs, gs, n, eta, etad, gs, th + a * gs, thd + a * gs);
     {
         /* M2 = sum_g w theta theta^T, M2d0 = sum_g w theta' theta^T */
         double *restrict wt = m->wth;
@@ -1189,10 +1199,29 @@ int rk_blade_terms(rk_model *m, const double *u, const double *q, const double *
 /* LU with partial pivoting of the (nblade x nblade) block M_k at Mb (stride nc, offset 1,1) */
 static int32_t *blade_piv(rk_model *m) { return (int32_t *)(m->X0); }
 
+/* The blade's own block of M (its hinge and elastic coordinates) is symmetric positive definite (a
+ * kinetic energy): Cholesky, half the operations of LU; LU with partial pivoting (as
+ * np.linalg.solve) only if a pivot is not positive (a degenerate basis) */
 RK_HOT static int block_factor(rk_model *m, const double *Mb)
 {
     int n = m->nblade, nc = m->nc;
     double *C = m->chol;
+    for (int i = 0; i < n; i++)
+        for (int j = 0; j < n; j++) C[i * n + j] = Mb[(1 + i) * nc + 1 + j];
+    m->block_lu = 0;
+    for (int k = 0; k < n; k++) {            /* C = L L^T, L in the lower triangle, 1/L_kk on the diagonal */
+        double d = C[k * n + k];
+        for (int j = 0; j < k; j++) d -= C[k * n + j] * C[k * n + j];
+        if (!(d > 0.0)) { m->block_lu = 1; break; }
+        double lkk = sqrt(d), inv = 1.0 / lkk;
+        C[k * n + k] = inv;
+        for (int i = k + 1; i < n; i++) {
+            double x = C[i * n + k];
+            for (int j = 0; j < k; j++) x -= C[i * n + j] * C[k * n + j];
+            C[i * n + k] = x * inv;
+        }
+    }
+    if (!m->block_lu) return 1;
     int32_t *piv = blade_piv(m);
     for (int i = 0; i < n; i++)
         for (int j = 0; j < n; j++) C[i * n + j] = Mb[(1 + i) * nc + 1 + j];
@@ -1218,6 +1247,19 @@ RK_HOT static void block_solve(rk_model *m, double *x)
 {
     int n = m->nblade;
     const double *C = m->chol;
+    if (!m->block_lu) {                      /* L y = x, then L^T z = y */
+        for (int i = 0; i < n; i++) {
+            double s = x[i];
+            for (int k = 0; k < i; k++) s -= C[i * n + k] * x[k];
+            x[i] = s * C[i * n + i];
+        }
+        for (int i = n - 1; i >= 0; i--) {
+            double s = x[i];
+            for (int k = i + 1; k < n; k++) s -= C[k * n + i] * x[k];
+            x[i] = s * C[i * n + i];
+        }
+        return;
+    }
     const int32_t *piv = blade_piv(m);
     for (int k = 0; k < n; k++)
         if (piv[k] != k) { double t = x[k]; x[k] = x[piv[k]]; x[piv[k]] = t; }
