@@ -378,23 +378,43 @@ RK_HOT static void point_kinematics(rk_model *m, const double *kn, double betad,
     double *restrict s0 = m->s3, *restrict s1 = s0 + g, *restrict s2 = s1 + g;
     double *restrict d0 = m->sd3, *restrict d1 = d0 + g, *restrict d2 = d1 + g, *restrict hdd = m->hdd;
     double *restrict X = m->X;
-    for (int gi = 0; gi < g; gi++) { s0[gi] = p->x[gi]; s1[gi] = s2[gi] = d0[gi] = d1[gi] = d2[gi] = hdd[gi] = 0.0; }
-    for (int j = 0; j < n; j++) {
-        const double *restrict S0 = m->ST + (size_t)j * g, *restrict S1 = S0 + gn, *restrict S2 = S1 + gn;
-        const double *restrict HEj = HE + (size_t)j * g, *restrict HDj = HD + (size_t)j * g;
-        double *restrict Xj = X + (size_t)j * g;
-        double e = eta[j], ed = etad[j];
-#pragma omp simd
-        for (int gi = 0; gi < g; gi++) {
-            s0[gi] += e * (S0[gi] - 0.5 * HEj[gi]);
-            s1[gi] += e * S1[gi];
-            s2[gi] += e * S2[gi];
-            d0[gi] += ed * (S0[gi] - HEj[gi]);
-            d1[gi] += ed * S1[gi];
-            d2[gi] += ed * S2[gi];
-            hdd[gi] += ed * HDj[gi];
-            Xj[gi] = S0[gi] - HEj[gi];
+    /* s = x + S eta - 1/2 eta^T H eta, s' = (S - H eta) eta', eta'^T H eta' and X = S_x - H eta: four
+     * points at a time with the seven sums over j in vector registers (the order of j kept) */
+    int gi0 = 0;
+    for (; gi0 + 4 <= g; gi0 += 4) {
+        v4d a0 = load4(p->x + gi0), z = {0, 0, 0, 0}, a1 = z, a2 = z, b0 = z, b1 = z, b2 = z, c = z;
+        for (int j = 0; j < n; j++) {
+            const double *S0 = m->ST + (size_t)j * g + gi0, *S1 = S0 + gn, *S2 = S1 + gn;
+            v4d he = load4(HE + (size_t)j * g + gi0), hd = load4(HD + (size_t)j * g + gi0);
+            v4d x0 = load4(S0), x1 = load4(S1), x2 = load4(S2);
+            double e = eta[j], ed = etad[j];
+            a0 += e * (x0 - 0.5 * he);
+            a1 += e * x1;
+            a2 += e * x2;
+            b0 += ed * (x0 - he);
+            b1 += ed * x1;
+            b2 += ed * x2;
+            c += ed * hd;
+            store4(X + (size_t)j * g + gi0, x0 - he);
         }
+        store4(s0 + gi0, a0); store4(s1 + gi0, a1); store4(s2 + gi0, a2);
+        store4(d0 + gi0, b0); store4(d1 + gi0, b1); store4(d2 + gi0, b2); store4(hdd + gi0, c);
+    }
+    for (int gi = gi0; gi < g; gi++) {
+        double a0 = p->x[gi], a1 = 0.0, a2 = 0.0, b0 = 0.0, b1 = 0.0, b2 = 0.0, c = 0.0;
+        for (int j = 0; j < n; j++) {
+            const double *S0 = m->ST + (size_t)j * g, *S1 = S0 + gn, *S2 = S1 + gn;
+            double he = HE[(size_t)j * g + gi], e = eta[j], ed = etad[j];
+            a0 += e * (S0[gi] - 0.5 * he);
+            a1 += e * S1[gi];
+            a2 += e * S2[gi];
+            b0 += ed * (S0[gi] - he);
+            b1 += ed * S1[gi];
+            b2 += ed * S2[gi];
+            c += ed * HD[(size_t)j * g + gi];
+            X[(size_t)j * g + gi] = S0[gi] - he;
+        }
+        s0[gi] = a0; s1[gi] = a1; s2[gi] = a2; d0[gi] = b0; d1[gi] = b1; d2[gi] = b2; hdd[gi] = c;
     }
     for (int c = 0; c < nh1; c++) {
         const double *k = kn + 3 * m->lrows[c];
