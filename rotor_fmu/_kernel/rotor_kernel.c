@@ -257,22 +257,38 @@ static inline void crs(const double *a, const double *b, double *o)
 }
 static inline double dot3(const double *a, const double *b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
 
-/* dot product with a vectorised reduction (-fopenmp-simd; the order of the sum is free) */
-static inline double dotn(const double *restrict a, const double *restrict b, int n)
+static inline __attribute__((always_inline)) double hsum4(v4d x) { return (x[0] + x[2]) + (x[1] + x[3]); }
+
+/* the dot products over the g points: two vector sums (two addition chains in flight) and one
+ * horizontal sum in registers (the compiler's omp-simd reduction went through the stack) */
+static inline __attribute__((always_inline)) double dotn(const double *restrict a, const double *restrict b, int n)
 {
-    double x = 0.0;
-#pragma omp simd reduction(+:x)
-    for (int r = 0; r < n; r++) x += a[r] * b[r];
+    v4d s0 = {0, 0, 0, 0}, s1 = s0;
+    int r = 0;
+    for (; r + 8 <= n; r += 8) {
+        s0 += load4(a + r) * load4(b + r);
+        s1 += load4(a + r + 4) * load4(b + r + 4);
+    }
+    for (; r + 4 <= n; r += 4) s0 += load4(a + r) * load4(b + r);
+    double x = hsum4(s0 + s1);
+    for (; r < n; r++) x += a[r] * b[r];
     return x;
 }
 
-/* a0.b0 + a1.b1 + a2.b2 over n entries, one vectorised reduction */
-static inline double dot3n(const double *restrict a0, const double *restrict b0, const double *restrict a1,
-                           const double *restrict b1, const double *restrict a2, const double *restrict b2, int n)
+/* a0.b0 + a1.b1 + a2.b2 over n entries */
+static inline __attribute__((always_inline)) double dot3n(const double *restrict a0, const double *restrict b0,
+                                                          const double *restrict a1, const double *restrict b1,
+                                                          const double *restrict a2, const double *restrict b2, int n)
 {
-    double x = 0.0;
-#pragma omp simd reduction(+:x)
-    for (int r = 0; r < n; r++) x += a0[r] * b0[r] + a1[r] * b1[r] + a2[r] * b2[r];
+    v4d s0 = {0, 0, 0, 0}, s1 = s0, s2 = s0;
+    int r = 0;
+    for (; r + 4 <= n; r += 4) {
+        s0 += load4(a0 + r) * load4(b0 + r);
+        s1 += load4(a1 + r) * load4(b1 + r);
+        s2 += load4(a2 + r) * load4(b2 + r);
+    }
+    double x = hsum4(s0 + s1 + s2);
+    for (; r < n; r++) x += a0[r] * b0[r] + a1[r] * b1[r] + a2[r] * b2[r];
     return x;
 }
 
