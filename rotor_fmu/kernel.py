@@ -167,6 +167,65 @@ def _c(a, dtype=float):
     return np.ascontiguousarray(a, dtype=dtype)
 
 
+#: the rk_spec fields in struct order, by type (the native FMU's model.bin writes them in this order)
+SPEC_INT_FIELDS = tuple(k for k, t in _Spec._fields_ if t is ctypes.c_int32)
+SPEC_REAL_FIELDS = tuple(k for k, t in _Spec._fields_ if t is ctypes.c_double)
+SPEC_ARRAY_FIELDS = tuple(k for k, t in _Spec._fields_ if t is _d)
+
+
+def spec_fields(model):
+    """The rk_spec of a numpy model: ({int field: int}, {real field: float}, {array field: C-contiguous
+    float64 array}), from the same attributes CompiledRotorModel hands to rk_new (also used by the
+    native FMU's build to bake the model: rotor_fmu/fmu/native/bake.py)."""
+    p, b = model.p, model.basis
+    ints, reals, arrays = {}, {}, {}
+    n, g = b.n, b.x.size
+    ints.update(nb=p.n_blades, g=g, n=n, flap_free=int(model.flap_free), lag_free=int(model.lag_free),
+                drive=0 if p.drive == "torque" else 1, has_rotary=int(model._has_rotary),
+                turning=int(model._turning), has_damping=int(model._has_damping),
+                has_d_rest=int(b.D_rest is not None))
+    for k in ("hub_radius", "k_flap", "d_flap", "k_lag", "d_lag", "d_shaft", "phi0", "theta0"):
+        reals[k] = float(getattr(p, k))
+    reals["hub_inertia"] = float(model.hub_inertia)
+    reals["blade_length"] = float(p.blade_length)
+    reals["damping_speed"] = float(b.damping_speed)
+    reals["wsum"] = float(model._wsum)
+    arrays.update(x=b.x, weight=b.weight, mass=model.mass, aero_w=model.aero_w, S=b.S, R=b.R, H=b.H, K=b.K,
+                  D=b.D, D_rest=b.D_rest if b.D_rest is not None else np.zeros((n, n)), tip=b.tip,
+                  tip_slopes=b.tip_slopes, J=model.J_section, wR=model._wR, RJR=model._RJR,
+                  azimuth_offset=model.azimuth_offset)
+    a = model.aero
+    ints.update(quasi_steady=int(a is not None), aero_rotation=int(a is not None and a.has_rotation),
+                pitch_stiffness=int(model._pitch_stiffness), hub_elastic=int(model.hub_elastic))
+    for k in ("air_density", "lift_slope", "drag_coefficient", "chord", "radius", "tip_loss", "support_mass",
+              "support_stiffness_x", "support_stiffness_z", "support_damping_x", "support_damping_z"):
+        reals[k] = float(getattr(p, k))
+    if a is not None:
+        reals["disk_area"], reals["sigma_a"] = float(a.area), float(a.sigma_a)
+        arrays.update(w_lift=a.w_lift, w_drag=a.w_drag, twist=a.twist)
+    else:
+        reals["disk_area"] = reals["sigma_a"] = 0.0
+        arrays.update(w_lift=np.zeros(g), w_drag=np.zeros(g), twist=np.zeros(g))
+    arrays["K_pitch"] = b.K_pitch if model._pitch_stiffness else np.zeros((3, n, n))
+    arrays = {k: _c(v) for k, v in arrays.items()}
+    assert set(ints) == set(SPEC_INT_FIELDS) and set(reals) == set(SPEC_REAL_FIELDS) \
+        and set(arrays) == set(SPEC_ARRAY_FIELDS)
+    return ints, reals, arrays
+
+
+def make_spec(model):
+    """(the ctypes rk_spec of ``model``, the arrays its pointers point into: keep them alive)."""
+    ints, reals, arrays = spec_fields(model)
+    spec = _Spec()
+    for k, v in ints.items():
+        setattr(spec, k, v)
+    for k, v in reals.items():
+        setattr(spec, k, v)
+    for k, v in arrays.items():
+        setattr(spec, k, _ptr(v))
+    return spec, arrays
+
+
 #: names of the per-blade outputs in the order of rk_outputs
 _BLADE_OUTPUTS = ("tip_height", "tip_lead", "phi", "theta", "tip_defl_y", "tip_defl_z", "tip_slope_y",
                   "tip_slope_z", "root_force_y", "root_moment_flap", "root_moment_lag")
@@ -188,50 +247,7 @@ class CompiledRotorModel(RotorModel):
         if lib is None:
             raise RuntimeError(unavailable_reason())
         self._lib = lib
-        p, b = self.p, self.basis
-        keep = {}
-
-        def arr(name, a):
-            keep[name] = _c(a)
-            return _ptr(keep[name])
-
-        spec = _Spec()
-        spec.nb, spec.g, spec.n = p.n_blades, b.x.size, b.n
-        spec.flap_free, spec.lag_free = int(self.flap_free), int(self.lag_free)
-        spec.drive = 0 if p.drive == "torque" else 1
-        spec.has_rotary, spec.turning, spec.has_damping = int(self._has_rotary), int(self._turning), \
-            int(self._has_damping)
-        spec.has_d_rest = int(b.D_rest is not None)
-        for k in ("hub_radius", "k_flap", "d_flap", "k_lag", "d_lag", "d_shaft", "phi0", "theta0"):
-            setattr(spec, k, float(getattr(p, k)))
-        spec.hub_inertia = float(self.hub_inertia)
-        spec.blade_length = float(p.blade_length)
-        spec.damping_speed = float(b.damping_speed)
-        spec.wsum = float(self._wsum)
-        n = b.n
-        spec.x, spec.weight, spec.mass = arr("x", b.x), arr("w", b.weight), arr("m", self.mass)
-        spec.aero_w = arr("aw", self.aero_w)
-        spec.S, spec.R, spec.H = arr("S", b.S), arr("R", b.R), arr("H", b.H)
-        spec.K, spec.D = arr("K", b.K), arr("D", b.D)
-        spec.D_rest = arr("Dr", b.D_rest if b.D_rest is not None else np.zeros((n, n)))
-        spec.tip, spec.tip_slopes = arr("tip", b.tip), arr("ts", b.tip_slopes)
-        spec.J, spec.wR, spec.RJR = arr("J", self.J_section), arr("wR", self._wR), arr("RJR", self._RJR)
-        spec.azimuth_offset = arr("az", self.azimuth_offset)
-        a = self.aero
-        spec.quasi_steady = int(a is not None)
-        spec.aero_rotation = int(a is not None and a.has_rotation)
-        spec.pitch_stiffness = int(self._pitch_stiffness)
-        spec.hub_elastic = int(self.hub_elastic)
-        for k in ("air_density", "lift_slope", "drag_coefficient", "chord", "radius", "tip_loss", "support_mass",
-                  "support_stiffness_x", "support_stiffness_z", "support_damping_x", "support_damping_z"):
-            setattr(spec, k, float(getattr(p, k)))
-        g = b.x.size
-        if a is not None:
-            spec.disk_area, spec.sigma_a = float(a.area), float(a.sigma_a)
-            spec.w_lift, spec.w_drag, spec.twist = arr("wl", a.w_lift), arr("wd", a.w_drag), arr("tw", a.twist)
-        else:
-            spec.w_lift = spec.w_drag = spec.twist = arr("no_aero", np.zeros(g))
-        spec.K_pitch = arr("Kp", b.K_pitch if self._pitch_stiffness else np.zeros((3, n, n)))
+        spec, self._spec_arrays = make_spec(self)     # the arrays stay alive while rk_new copies them
         handle = lib.rk_new(ctypes.byref(spec))
         if not handle:
             raise RuntimeError("rk_new failed (out of memory or bad sizes)")
