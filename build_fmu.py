@@ -117,23 +117,28 @@ def _fmt(x) -> str:
     return str(x)
 
 
-def model_description(n_blades: int, guid: str, dependencies: dict | None = None) -> bytes:
+def model_description(n_blades: int, guid: str, dependencies: dict | None = None, table: list | None = None,
+                      model: str = MODEL, description: str | None = None, capabilities: dict | None = None,
+                      log_categories=None) -> bytes:
     """modelDescription.xml, written from the slave's variable table and log categories.
 
     ``dependencies``: {output: [input names]} at initialisation (initial_dependencies);
-    at communication points no output depends directly on an input.
+    at communication points no output depends directly on an input.  ``table``, ``model``,
+    ``description``, ``capabilities``, ``log_categories``: another FMU of the same variables
+    (the native FMU: build_native).
     """
     from rotor_fmu.fmu import rotorblade_slave as slave
 
-    table = slave.variable_table(n_blades)
+    table = slave.variable_table(n_blades) if table is None else table
     if dependencies is None:
         dependencies = slave.initial_dependencies(n_blades)
     root = ET.Element("fmiModelDescription", {
-        "fmiVersion": "2.0", "modelName": MODEL, "guid": guid,
-        "description": slave.MODEL_DESCRIPTION, "author": "rotor-fmu team", "version": slave.MODEL_VERSION,
+        "fmiVersion": "2.0", "modelName": model, "guid": guid,
+        "description": slave.MODEL_DESCRIPTION if description is None else description,
+        "author": "rotor-fmu team", "version": slave.MODEL_VERSION,
         "generationTool": "rotor-fmu build_fmu.py", "variableNamingConvention": "structured",
         "numberOfEventIndicators": "0"})
-    ET.SubElement(root, "CoSimulation", dict(modelIdentifier=MODEL, **CAPABILITIES))
+    ET.SubElement(root, "CoSimulation", dict(modelIdentifier=model, **(capabilities or CAPABILITIES)))
     units = sorted({v.unit for v in table if v.type == "Real"})
     unknown = [u for u in units if u not in BASE_UNITS]
     if unknown:
@@ -146,7 +151,7 @@ def model_description(n_blades: int, guid: str, dependencies: dict | None = None
             name, factor = DISPLAY_UNITS[u]
             ET.SubElement(unit, "DisplayUnit", name=name, factor=repr(factor))
     cats = ET.SubElement(root, "LogCategories")
-    for name, _, desc in slave.LOG_CATEGORIES:
+    for name, _, desc in (slave.LOG_CATEGORIES if log_categories is None else log_categories):
         ET.SubElement(cats, "Category", name=name, description=desc)
     ET.SubElement(root, "DefaultExperiment", startTime=_fmt(slave.START_TIME), stopTime=_fmt(slave.STOP_TIME),
                   stepSize=_fmt(slave.STEP_SIZE))
@@ -360,6 +365,172 @@ def build(blades: int = 4, out: Path | str = DEFAULT_OUT, check: bool = True, cc
     return out
 
 
+# ---------------------------------------------------------------------- the native FMU
+NATIVE_MODEL = "RotorBladeNative"
+NATIVE_DIR = PACKAGE / "fmu" / "native"
+NATIVE_SOURCE = NATIVE_DIR / "rotorblade_native.c"
+KERNEL_DIR = PACKAGE / "_kernel"
+DEFAULT_NATIVE_OUT = ROOT / "dist" / f"{NATIVE_MODEL}.fmu"
+#: the kernel's flags (setup.py), plus a shared library exporting only the fmi2* functions
+NATIVE_CFLAGS = ("-O3", "-std=c99", "-fno-math-errno", "-fopenmp-simd", "-fPIC", "-shared", "-fvisibility=hidden")
+#: the native FMU's log categories, in the order of rotorblade_native.c's CAT_* constants
+NATIVE_LOG_CATEGORIES = (
+    ("logStatusWarning", "status", "messages with status fmi2Warning"),
+    ("logStatusDiscard", "status", "fmi2Discard: a step the model could not take; the state is unchanged"),
+    ("logStatusError", "status", "fmi2Error: a call the FMU rejected (argument, value reference, call sequence, "
+                                 "FMU state, model.bin); nothing was changed"),
+    ("logStatusFatal", "status", "fmi2Fatal (not used)"),
+    ("logStep", "debug", "every communication step: time, step size, the integrator's totals"),
+)
+NATIVE_CAPABILITIES = dict(CAPABILITIES, canInterpolateInputs="false")
+NATIVE_DESCRIPTION = ("Helicopter rotor on a shaft with flexible blades, the compiled kernel without Python: "
+                      "the model (structure, fidelity, basis, blade count, every parameter) is baked at build time "
+                      "into resources/model.bin; inputs shaft torque/speed and blade loads")
+
+
+def native_table(params) -> list:
+    """The Python FMU's variables with the same names and value references; its parameters become
+    constants (causality local, variability constant) holding the values baked into the FMU."""
+    from rotor_fmu.fmu import rotorblade_slave as slave
+    table = slave.variable_table(params.n_blades)
+    for v in table:
+        if v.causality == slave.PARAMETER:
+            x = getattr(params, v.field)
+            v.start = float(x) if v.type == "Real" else int(x) if v.type == "Integer" else x
+            v.causality, v.variability = slave.CONSTANT, "constant"
+            v.description += " (baked into the native FMU at build time)"
+    return table
+
+
+def native_output_sources(n_blades: int, table: list) -> list:
+    """For each output variable (value-reference order), its index in the native library's output
+    pool: rk_outputs' result (rotor_kernel.h), then work_in, work_damped, constraint_violation,
+    constraint_violation_rate."""
+    from rotor_fmu.fmu import rotorblade_slave as slave
+    from rotor_fmu.kernel import _BLADE_OUTPUTS
+    nb = n_blades
+    s = 11 * nb
+    after = s + 5 + 4 * nb
+    scalar = dict(beta=s, beta_dot=s + 1, hub_torque=s + 2, energy=s + 3, thrust=after,
+                  rotor_torque_aero=after + 1, hub_force_x=after + 2, hub_force_z=after + 3, inflow_ratio=after + 4,
+                  thrust_coefficient=after + 5, hub_x=after + 6, hub_z=after + 7)
+    k_out = after + 8
+    scalar.update(work_in=k_out, work_damped=k_out + 1, constraint_violation=k_out + 2,
+                  constraint_violation_rate=k_out + 3)
+    out = []
+    for v in table:
+        if v.causality != slave.OUTPUT:
+            continue
+        if v.index is None:
+            out.append(scalar[v.key])
+        else:
+            out.append(_BLADE_OUTPUTS.index(v.key) * nb + v.index)
+    return out
+
+
+def native_config_header(guid: str, n_blades: int, table: list) -> str:
+    """rotorblade_native_config.h: GUID, variable table and output map of this build."""
+    from rotor_fmu.fmu import rotorblade_slave as slave
+    types = dict(Real="VAR_REAL", Integer="VAR_INTEGER", Boolean="VAR_BOOLEAN", String="VAR_STRING")
+    kinds = {slave.INPUT: "KIND_INPUT", slave.OUTPUT: "KIND_OUTPUT", slave.CONSTANT: "KIND_CONSTANT"}
+    rows = []
+    for v in table:
+        real = repr(float(v.start)) if v.type == "Real" and v.start is not None else "0.0"
+        integer = int(v.start) if v.type in ("Integer", "Boolean") else 0
+        string = c_string(str(v.start)) if v.type == "String" else "NULL"
+        rows.append(f"    {{{types[v.type]}, {kinds[v.causality]}, {real}, {integer}, {string}, {c_string(v.name)}}},")
+    inputs = [i for i, v in enumerate(table) if v.causality == slave.INPUT]
+    outputs = [i for i, v in enumerate(table) if v.causality == slave.OUTPUT]
+    assert inputs == list(range(10)) and outputs == list(range(outputs[0], outputs[-1] + 1))
+    sources = native_output_sources(n_blades, table)
+    cats = " ".join(f"X({c_string(name)}, {1 if kind == 'status' else 0})" for name, kind, _ in NATIVE_LOG_CATEGORIES)
+    return (f"#define RBN_GUID {c_string(guid)}\n"
+            f"#define RBN_N_BLADES {n_blades}\n"
+            f"#define RBN_N_VARS {len(table)}\n"
+            f"#define RBN_N_INPUTS {len(inputs)}\n"
+            f"#define RBN_OUTPUT_VR0 {outputs[0]}\n"
+            f"#define RBN_N_OUTPUTS {len(outputs)}\n"
+            f"#define RBN_OUTPUT_SOURCE_MAX {max(sources)}\n"
+            f"#define RBN_LOG_CATEGORIES(X) {cats}\n"
+            "static const rbn_var RBN_VARS[RBN_N_VARS] = {\n" + "\n".join(rows) + "\n};\n"
+            "static const int RBN_OUTPUT_SOURCE[RBN_N_OUTPUTS] = {" + ", ".join(map(str, sources)) + "};\n")
+
+
+def compile_native(out: Path, config_header: str, cc: str | None = None) -> None:
+    """cc the adapter and the unmodified kernel into one shared library (only fmi2* exported)."""
+    cc = cc or os.environ.get("CC") or "cc"
+    with tempfile.TemporaryDirectory(prefix="rotorblade_native_") as d:
+        (Path(d) / "rotorblade_native_config.h").write_text(config_header, encoding="utf-8")
+        cmd = [cc, *NATIVE_CFLAGS, "-Wall", "-I", d, "-I", str(KERNEL_DIR),
+               '-DROTOR_NATIVE_CONFIG="rotorblade_native_config.h"', "-o", str(out), str(NATIVE_SOURCE),
+               str(KERNEL_DIR / "rotor_kernel.c"), "-lm"]
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        if r.returncode != 0:
+            raise RuntimeError(f"compiling the native FMU library failed ({' '.join(cmd)}):\n{r.stderr}")
+
+
+def native_documentation_html(guid: str, params) -> str:
+    return f"""<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{NATIVE_MODEL} FMU</title></head>
+<body>
+<h1>{NATIVE_MODEL}: helicopter rotor with {params.n_blades} flexible blades (FMI 2.0 co-simulation, native)</h1>
+<p>{html.escape(NATIVE_DESCRIPTION)}.</p>
+<p>GUID <code>{guid}</code>. Platform: Linux x86-64 (<code>binaries/linux64</code>); the library is plain C
+(the rotor_fmu kernel and its FMI adapter) and needs only libc and libm: no Python.</p>
+<ul>
+<li>Every model parameter is a constant with the value it was built with (fidelity {html.escape(params.fidelity)},
+integrator generalized-alpha); rebuild with <code>python build_fmu.py --native</code> to change them.</li>
+<li>Inputs are held constant over a step (no input derivatives).</li>
+<li>A step the model cannot take returns fmi2Discard with the state unchanged; a rejected call fmi2Error.</li>
+<li>FMU states: get, set, serialize.</li>
+</ul>
+</body></html>
+"""
+
+
+def build_native(blades: int = 4, out: Path | str = DEFAULT_NATIVE_OUT, check: bool = True, cc: str | None = None,
+                 quiet: bool = False, params=None) -> Path:
+    """Build RotorBladeNative.fmu: the kernel + rotorblade_native.c, the model of ``params`` (default:
+    the default parameters with ``blades`` blades) baked into resources/model.bin.  Returns its path."""
+    from rotor_fmu.fmu import rotorblade_slave as slave
+    from rotor_fmu.fmu.native.bake import model_bin
+    from rotor_fmu.parameters import RotorParameters
+    params = RotorParameters(n_blades=blades) if params is None else params
+    params.validate()
+    out = Path(out).resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    table = native_table(params)
+    outputs = [v.name for v in table if v.causality == slave.OUTPUT]
+    inputs = [v.name for v in table if v.causality == slave.INPUT]
+    # at initialisation every output is computed with the inputs set so far (conservatively: all)
+    deps = {name: inputs for name in outputs}
+
+    def xml(guid):
+        return model_description(params.n_blades, guid, deps, table=table, model=NATIVE_MODEL,
+                                 description=NATIVE_DESCRIPTION, capabilities=NATIVE_CAPABILITIES,
+                                 log_categories=NATIVE_LOG_CATEGORIES)
+
+    # the GUID identifies the sources, the baked model and the interface
+    h = hashlib.sha256()
+    for src in (NATIVE_SOURCE, KERNEL_DIR / "rotor_kernel.c", KERNEL_DIR / "rotor_kernel.h"):
+        h.update(src.read_bytes() + b"\0")
+    h.update(model_bin(params, "") + b"\0" + xml("{}"))
+    guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"rotor-fmu-native:{h.hexdigest()}")) + "}"
+    with tempfile.TemporaryDirectory(prefix="rotorblade_native_build_") as d:
+        lib = Path(d) / f"{NATIVE_MODEL}.so"
+        compile_native(lib, native_config_header(guid, params.n_blades, table), cc)
+        tmp_out = out.with_name(out.name + ".part")
+        with zipfile.ZipFile(tmp_out, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr("modelDescription.xml", xml(guid))
+            z.write(lib, f"binaries/linux64/{NATIVE_MODEL}.so")
+            z.writestr("resources/model.bin", model_bin(params, guid))
+            z.writestr("documentation/index.html", native_documentation_html(guid, params))
+        os.replace(tmp_out, out)
+    if check:
+        check_fmu(out, quiet=quiet)
+    return out
+
+
 def check_fmu(path: Path, quiet: bool = False) -> None:
     """fmpy validate, then a short simulation in a fresh interpreter outside the repo."""
     from fmpy.validation import validate_fmu
@@ -391,7 +562,19 @@ def main(argv=None) -> int:
                     help="interpreter compiled in as a run-time candidate (default: this Python; '' for none)")
     ap.add_argument("--print-variables", action="store_true",
                     help="print the variable table (markdown, as in docs/fmu.md) and exit")
+    ap.add_argument("--native", action="store_true",
+                    help="build RotorBladeNative.fmu instead: the compiled kernel without Python, the default "
+                         "parameters baked in (default --out dist/RotorBladeNative.fmu)")
     args = ap.parse_args(argv)
+    if args.native:
+        out = DEFAULT_NATIVE_OUT if args.out == str(DEFAULT_OUT) else args.out
+        try:
+            path = build_native(args.blades, out, check=not args.no_check, cc=args.cc)
+        except Exception as e:  # noqa: BLE001
+            print(f"build_fmu.py --native: {type(e).__name__}: {e}", file=sys.stderr)
+            return 1
+        print(path)
+        return 0
     if args.print_variables:
         print(variables_markdown(args.blades), end="")
         return 0
