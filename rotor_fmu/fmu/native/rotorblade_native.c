@@ -155,7 +155,16 @@ static void log_msg(const Instance *inst, fmi2Status status, int category, const
     va_start(ap, fmt);
     vsnprintf(text, sizeof text, fmt, ap);
     va_end(ap);
-    inst->cb.logger(inst->cb.componentEnvironment, inst->name, status, LOG_CATEGORY_NAMES[category], "%s", text);
+    /* the message is the format itself, '%' doubled: loggers of Python importers (fmpy) print the
+     * format without applying the arguments, C loggers format it back to the text */
+    char escaped[2 * sizeof text];
+    size_t k = 0;
+    for (const char *p = text; *p && k + 2 < sizeof escaped; p++) {
+        if (*p == '%') escaped[k++] = '%';
+        escaped[k++] = *p;
+    }
+    escaped[k] = 0;
+    inst->cb.logger(inst->cb.componentEnvironment, inst->name, status, LOG_CATEGORY_NAMES[category], escaped);
 }
 
 static fmi2Status error(const Instance *inst, const char *fmt, ...) __attribute__((format(printf, 2, 3)));

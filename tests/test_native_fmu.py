@@ -1,0 +1,374 @@
+"""RotorBladeNative.fmu (build_fmu.py --native): the compiled kernel behind FMI 2.0 without Python.
+
+Built once per module into a temporary directory; skipped without a C compiler or without the
+compiled kernel (the baked model comes from the compiled backend's Simulator)."""
+from __future__ import annotations
+
+import math
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+import fmu_support
+from fmu_support import FMI_DISCARD, FMI_ERROR, FMI_OK, Instance
+
+fmpy = pytest.importorskip("fmpy")
+
+N_BLADES = 4
+
+
+@pytest.fixture(scope="module")
+def native_fmu(tmp_path_factory):
+    import os
+    if not (os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")):
+        pytest.skip("no C compiler: the native FMU is compiled at build time")
+    from rotor_fmu import kernel
+    if not kernel.available():
+        pytest.skip(f"the compiled kernel is not built ({kernel.unavailable_reason()})")
+    import build_fmu
+    out = tmp_path_factory.mktemp("native") / "RotorBladeNative.fmu"
+    return build_fmu.build_native(blades=N_BLADES, out=out, check=False, quiet=True)
+
+
+@pytest.fixture(scope="module")
+def native_dir(native_fmu, tmp_path_factory):
+    return fmu_support.unzip(native_fmu, tmp_path_factory.mktemp("native_unzipped"))
+
+
+@pytest.fixture(scope="module")
+def md(native_dir):
+    return fmpy.read_model_description(str(native_dir))
+
+
+def _reference_outputs(names, n_steps, h):
+    """The same outputs from rotor_fmu.simulation.Simulator (default parameters, compiled backend)."""
+    from rotor_fmu.fmu import rotorblade_slave as slave
+    from rotor_fmu.parameters import RotorParameters
+    from rotor_fmu.simulation import Simulator
+    sim = Simulator(RotorParameters(n_blades=N_BLADES))
+    assert sim.model.backend == "compiled" and sim.p.integrator == "generalized-alpha"
+    table = {v.name: v for v in slave.variable_table(N_BLADES)}
+    rows = []
+
+    def record():
+        out = sim.outputs()
+        rows.append([float(out[table[n].key]) if table[n].index is None else float(out[table[n].key][table[n].index])
+                     for n in names])
+
+    record()
+    for _ in range(n_steps):
+        sim.do_step(h)
+        record()
+    return np.array(rows)
+
+
+def _outputs(md):
+    return [v.name for v in md.modelVariables if v.causality == "output"]
+
+
+# ---------------------------------------------------------------------- build, XML
+def test_validate_and_exports(native_fmu, native_dir, md):
+    """fmpy validate finds nothing; the library exports exactly the fmi2* functions and needs no Python."""
+    from fmpy.validation import validate_fmu
+    assert validate_fmu(str(native_fmu)) == []
+    assert md.coSimulation.modelIdentifier == "RotorBladeNative"
+    lib = native_dir / "binaries" / "linux64" / "RotorBladeNative.so"
+    if shutil.which("nm"):
+        r = subprocess.run(["nm", "-D", "--defined-only", str(lib)], capture_output=True, text=True, check=True)
+        names = {line.split()[-1] for line in r.stdout.splitlines() if line.strip()}
+        assert names and all(n.startswith("fmi2") for n in names), sorted(n for n in names if not n.startswith("fmi2"))
+        assert {"fmi2Instantiate", "fmi2DoStep", "fmi2GetFMUstate", "fmi2DeSerializeFMUstate"} <= names
+    if shutil.which("ldd"):
+        r = subprocess.run(["ldd", str(lib)], capture_output=True, text=True)
+        assert "python" not in r.stdout.lower()
+
+
+def test_same_variables_as_python_fmu(md):
+    """Inputs and outputs keep the Python FMU's names, value references and input start values;
+    its parameters are constants holding the baked values."""
+    from rotor_fmu.fmu import rotorblade_slave as slave
+    from rotor_fmu.parameters import RotorParameters
+    table = slave.variable_table(N_BLADES)
+    p = RotorParameters(n_blades=N_BLADES)
+    by_name = {v.name: v for v in md.modelVariables}
+    for vr, v in enumerate(table):
+        w = by_name[v.name]
+        assert w.valueReference == vr
+        if v.causality in (slave.INPUT, slave.OUTPUT):
+            assert w.causality == v.causality
+            if v.causality == slave.INPUT:
+                assert float(w.start) == v.start
+        else:
+            assert (w.causality, w.variability) == ("local", "constant")
+            if v.causality == slave.PARAMETER:
+                want = getattr(p, v.field)
+                got = w.start
+                if w.type == "Real":
+                    assert float(got) == float(want)
+                elif w.type == "Boolean":
+                    assert str(got).lower() in (str(want).lower(), str(int(want)))
+                else:
+                    assert str(got) == str(want)
+    assert not md.coSimulation.canInterpolateInputs
+
+
+def test_corrupt_model_bin_fails_instantiate(native_dir, md, tmp_path):
+    """A model.bin of another format or build: fmi2Instantiate returns NULL with a message."""
+    from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, defaultCallbacks
+    for what, patch in (("magic", lambda b: b"XXXXXXXX" + b[8:]), ("version", lambda b: b[:8] + b"\x07" + b[9:]),
+                        ("truncated", lambda b: b[:-9]), ("build", lambda b: b[:17] + b"g" + b[18:])):
+        d = tmp_path / what
+        shutil.copytree(native_dir, d)
+        model_bin = d / "resources" / "model.bin"
+        model_bin.write_bytes(patch(model_bin.read_bytes()))
+        log = []
+        cb = fmi2CallbackFunctions()
+        logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: log.append((status, msg.decode())))
+        cb.logger, cb.allocateMemory, cb.freeMemory = logger, defaultCallbacks.allocateMemory, \
+            defaultCallbacks.freeMemory
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(d), modelIdentifier="RotorBladeNative", instanceName=what)
+        with pytest.raises(Exception, match="instantiate"):
+            fmu.instantiate(callbacks=cb)
+        assert any(s == FMI_ERROR and "model.bin" in m for s, m in log), (what, log)
+        fmu.freeLibrary()
+
+
+# ---------------------------------------------------------------------- the paper scene
+def test_paper_scene_matches_simulator(native_fmu, md):
+    """fmpy.simulate_fmu at the DefaultExperiment = Simulator with the compiled backend: the same kernel
+    calls, so every output agrees to 1e-10 of its largest magnitude.  Outputs that are round-off of a
+    zero (the in-plane hub forces of a balanced rotor, about 1e-10 N against 1e4 N blade forces) are
+    compared to 1e-6 N absolutely."""
+    de = md.defaultExperiment
+    assert (float(de.startTime), float(de.stopTime)) == (0.0, 2.0)
+    h = float(de.stepSize)
+    r = fmpy.simulate_fmu(str(native_fmu))
+    names = _outputs(md)
+    got = np.array([r[n] for n in names]).T
+    n_steps = int(round(float(de.stopTime) / h))
+    assert got.shape == (n_steps + 1, len(names))
+    assert np.allclose(r["time"], np.arange(n_steps + 1) * h, rtol=0, atol=1e-12)
+    ref = _reference_outputs(names, n_steps, h)
+    scale = np.abs(ref).max(axis=0)
+    bad = []
+    for j, name in enumerate(names):
+        tol = 1e-10 * scale[j] if scale[j] > 1e-6 else 1e-6
+        err = np.abs(got[:, j] - ref[:, j]).max()
+        if not err <= tol:
+            bad.append((name, err, scale[j]))
+    assert not bad, bad
+    # the scene moved: not a comparison of two constant runs
+    assert np.ptp(r["phi"]) > 1e-3 and np.ptp(r["beta"]) > 10
+
+
+# ---------------------------------------------------------------------- failures and errors
+def _run(inst, n, h=0.01):
+    for _ in range(n):
+        assert inst.step(h) == FMI_OK, inst.log
+    return inst.get()
+
+
+def _state_probe(inst):
+    """Outputs, last successful time."""
+    from ctypes import byref, c_double
+    t = c_double()
+    inst.fmu.fmi2GetRealStatus(inst.fmu.component, 2, byref(t))
+    return inst.get(), t.value
+
+
+def test_nan_input_discards_with_state_unchanged(native_dir, md):
+    """A NaN input: fmi2Discard with a message, the outputs and time unchanged; the next good step gives
+    bit for bit what a run without the failed step gives."""
+    a = Instance(native_dir, md, "a")
+    b = Instance(native_dir, md, "b")
+    try:
+        _run(a, 5)
+        _run(b, 5)
+        before = _state_probe(a)
+        a.set(shaft_torque=math.nan)
+        assert a.step(0.01) == FMI_DISCARD
+        assert any("non-finite input shaft_torque" in m for m in a.messages(FMI_DISCARD)), a.log
+        after = _state_probe(a)
+        assert np.array_equal(before[0], after[0]) and before[1] == after[1]
+        a.set(shaft_torque=float(a.vars["shaft_torque"].start))
+        assert np.array_equal(_run(a, 3), _run(b, 3))
+    finally:
+        a.free()
+        b.free()
+
+
+def test_step_failure_discards_and_restores(native_dir, md):
+    """A step the kernel cannot take (an absurd load: Newton or the error control fails, or the energy
+    guard trips) is fmi2Discard; state and integrator memory are as before, so the same good steps
+    afterwards equal those of an instance that never failed."""
+    a = Instance(native_dir, md, "a")
+    b = Instance(native_dir, md, "b")
+    try:
+        _run(a, 3)
+        _run(b, 3)
+        before = _state_probe(a)
+        lift = float(a.vars["aero_lift"].start)
+        a.set(aero_lift=1e30)
+        assert a.step(0.01) == FMI_DISCARD, a.log
+        assert a.messages(FMI_DISCARD), a.log
+        assert np.array_equal(before[0], _state_probe(a)[0])
+        a.set(aero_lift=lift)
+        assert np.array_equal(_run(a, 4), _run(b, 4))
+    finally:
+        a.free()
+        b.free()
+
+
+def test_python_simulator_fails_the_same_step():
+    """The absurd load of the test above fails the Python Simulator too (the same kernel decisions)."""
+    from rotor_fmu.parameters import RotorParameters
+    from rotor_fmu.simulation import Simulator, StepFailure
+    sim = Simulator(RotorParameters(n_blades=N_BLADES))
+    for _ in range(3):
+        sim.do_step(0.01)
+    import dataclasses
+    sim.inputs = dataclasses.replace(sim.inputs, aero_lift=1e30)
+    with pytest.raises(StepFailure, match="Newton"):
+        sim.do_step(0.01)
+
+
+def test_energy_guard_discards(native_dir, md, tmp_path):
+    """The energy guard: with its limit patched to 1e-300 in model.bin every step violates it: fmi2Discard
+    naming the body, the outputs and time as before."""
+    import struct
+    d = tmp_path / "strict"
+    shutil.copytree(native_dir, d)
+    path = d / "resources" / "model.bin"
+    data = bytearray(path.read_bytes())
+    at = data.find(b"guard".ljust(16, b"\0"))
+    assert at > 0
+    values = at + 32                      # name, type, padding, count
+    struct.pack_into("<d", data, values + 8, 1e-300)      # [energy_floor, guard_fraction, ...]
+    path.write_bytes(bytes(data))
+    a = Instance(d, md, "strict")
+    try:
+        before = _state_probe(a)
+        assert a.step(0.01) == FMI_DISCARD
+        assert any("energy balance of" in m and "violated" in m for m in a.messages(FMI_DISCARD)), a.log
+        after = _state_probe(a)
+        assert np.array_equal(before[0], after[0]) and before[1] == after[1] == 0.0
+    finally:
+        a.free()
+
+
+def test_wrong_calls_are_errors_and_the_instance_stays_usable(native_dir, md):
+    a = Instance(native_dir, md, "a")
+    b = Instance(native_dir, md, "b")
+    fmu = a.fmu
+    try:
+        _run(a, 2)
+        _run(b, 2)
+        n_vars = len(md.modelVariables)
+        from ctypes import POINTER, c_double, c_int, c_uint
+        vr = (c_uint * 1)(n_vars + 5)
+        x = (c_double * 1)(0.0)
+        assert a.call(fmu.fmi2GetReal, vr, 1, x) == FMI_ERROR
+        assert a.call(fmu.fmi2SetReal, vr, 1, x) == FMI_ERROR
+        out_vr = (c_uint * 1)(a.vr("omega"))
+        assert a.call(fmu.fmi2SetReal, out_vr, 1, x) == FMI_ERROR                     # an output
+        const_vr = (c_uint * 1)(a.vr("n_blades"))
+        assert a.call(fmu.fmi2SetInteger, const_vr, 1, (c_int * 1)(3)) == FMI_ERROR   # a constant
+        assert a.call(fmu.fmi2GetReal, const_vr, 1, x) == FMI_ERROR                    # wrong type
+        assert a.call(fmu.fmi2GetReal, out_vr, 1, POINTER(c_double)()) == FMI_ERROR    # NULL values
+        assert a.call(fmu.fmi2DoStep, a.t, -0.01, 1) == FMI_ERROR                      # negative step
+        assert a.call(fmu.fmi2DoStep, a.t, math.nan, 1) == FMI_ERROR
+        assert a.call(fmu.fmi2DoStep, a.t + 1.0, 0.01, 1) == FMI_ERROR                 # wrong time
+        assert a.call(fmu.fmi2EnterInitializationMode) == FMI_ERROR                    # out of sequence
+        assert a.call(fmu.fmi2SetRealInputDerivatives, out_vr, 1, (c_int * 1)(1), x) == FMI_ERROR
+        errors = a.messages(FMI_ERROR)
+        assert any("unknown value reference" in m for m in errors) and any("not allowed now" in m for m in errors)
+        assert np.array_equal(a.get(), b.get())
+        assert np.array_equal(_run(a, 3), _run(b, 3))
+    finally:
+        a.free()
+        b.free()
+
+
+def test_two_instances_are_independent(native_dir, md):
+    """Stepping one instance with other inputs, interleaved, changes nothing in the other."""
+    alone = Instance(native_dir, md, "alone")
+    ref = [_run(alone, 1) for _ in range(6)]
+    alone.free()
+    a = Instance(native_dir, md, "a")
+    other = Instance(native_dir, md, "other")
+    try:
+        other.set(shaft_torque=2.0 * float(a.vars["shaft_torque"].start), aero_lift=0.0)
+        for k in range(6):
+            _run(other, 1)
+            assert np.array_equal(_run(a, 1), ref[k])
+        assert not np.array_equal(other.get(), a.get())
+    finally:
+        a.free()
+        other.free()
+
+
+def test_reset_then_rerun_is_identical(native_dir, md):
+    a = Instance(native_dir, md, "a", params=dict(aero_lift=5000.0))
+    try:
+        first = [_run(a, 1) for _ in range(5)]
+        assert a.call(a.fmu.fmi2Reset) == FMI_OK
+        a.t = 0.0
+        a.fmu.setupExperiment(startTime=0.0)
+        a.fmu.enterInitializationMode()
+        a.set(aero_lift=5000.0)
+        a.fmu.exitInitializationMode()
+        second = [_run(a, 1) for _ in range(5)]
+        assert all(np.array_equal(x, y) for x, y in zip(first, second))
+    finally:
+        a.free()
+
+
+def test_fmu_state_round_trip(native_dir, md):
+    """fmi2GetFMUstate / serialize / deserialize / set: the rerun after the restore is bit identical;
+    a corrupted serialized state is rejected with fmi2Error."""
+    a = Instance(native_dir, md, "a")
+    try:
+        _run(a, 3)
+        state = a.fmu.getFMUstate()
+        blob = a.fmu.serializeFMUstate(state)
+        t0 = a.t
+        first = [_run(a, 1) for _ in range(4)]
+        restored = a.fmu.deSerializeFMUstate(blob)
+        a.fmu.setFMUstate(restored)
+        a.t = t0
+        assert all(np.array_equal(x, _run(a, 1)) for x in first)
+        a.fmu.setFMUstate(state)
+        a.t = t0
+        assert np.array_equal(first[0], _run(a, 1))
+        from fmpy.fmi1 import FMICallException
+        bad = bytearray(blob)
+        bad[0] ^= 0xFF
+        with pytest.raises(FMICallException):
+            a.fmu.deSerializeFMUstate(bytes(bad))
+        with pytest.raises(FMICallException):
+            a.fmu.deSerializeFMUstate(bytes(blob[:-8]))
+        a.fmu.freeFMUstate(state)
+        a.fmu.freeFMUstate(restored)
+    finally:
+        a.free()
+
+
+# ---------------------------------------------------------------------- the C host
+def test_c_host_runs_native_fmu(native_fmu, native_dir, md, tmp_path):
+    """tests/c_host/rotorblade_host.c (no Python in the process): runs the native FMU with the FMU-state
+    round trip (-s), and prints what fmpy gets (to round-off: fmpy's step sizes are differences of
+    n h, the host's are h)."""
+    host = fmu_support.compiled("rotorblade_host.c", "-ldl", "-lm")
+    r = fmu_support.run([host, "-s", native_dir, "0.2", "0.01"], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "# state round trip: identical" in r.stdout
+    lines = [line for line in r.stdout.splitlines() if line and not line.startswith("#")]
+    header = lines[0].split(",")
+    rows = np.array([[float(x) for x in line.split(",")] for line in lines[1:]])
+    res = fmpy.simulate_fmu(str(native_fmu), stop_time=0.2, output_interval=0.01, output=header[1:])
+    assert rows.shape == (21, len(header))
+    for j, name in enumerate(header[1:], start=1):
+        scale = np.abs(res[name]).max()
+        assert np.abs(rows[:, j] - res[name]).max() <= 1e-10 * scale, name
