@@ -372,3 +372,63 @@ def test_c_host_runs_native_fmu(native_fmu, native_dir, md, tmp_path):
     for j, name in enumerate(header[1:], start=1):
         scale = np.abs(res[name]).max()
         assert np.abs(rows[:, j] - res[name]).max() <= 1e-10 * scale, name
+
+
+# ---------------------------------------------------------------------- other baked configurations
+@pytest.mark.parametrize("params, change", [
+    (dict(drive="speed"), dict(shaft_speed=38.0)),
+    # the quasi-steady air turns the bending axes with the pitch: a collective jump does work
+    # (Simulator._input_jump_work) and restarts the integrator's memory
+    (dict(aero_model="quasi-steady"), dict(collective=0.12, climb_speed=1.0)),
+], ids=["speed-drive", "quasi-steady-collective-jump"])
+def test_other_configurations_match_simulator(params, change, tmp_path):
+    """Other parameters baked in: the speed drive's prescribed hub acceleration, the work of an input
+    jump; inputs changed mid-run as the Python FMU passes them (Simulator.inputs before do_step)."""
+    import dataclasses
+
+    import build_fmu
+    from rotor_fmu.fmu import rotorblade_slave as slave
+    from rotor_fmu.parameters import RotorParameters
+    from rotor_fmu.simulation import Simulator
+    if not (shutil.which("cc") or shutil.which("gcc")):
+        pytest.skip("no C compiler")
+    p = RotorParameters(n_blades=N_BLADES, **params)
+    fmu = build_fmu.build_native(out=tmp_path / "config.fmu", check=False, quiet=True, params=p)
+    d = fmu_support.unzip(fmu, tmp_path / "config")
+    md = fmpy.read_model_description(str(d))
+    names = _outputs(md)
+    table = {v.name: v for v in slave.variable_table(N_BLADES)}
+    const = {v.name: v.start for v in md.modelVariables if v.causality == "local"}
+    for k, x in params.items():
+        assert const[k] == x
+    sim = Simulator(RotorParameters(n_blades=N_BLADES, **params))
+    inst = Instance(d, md, "config")
+
+    def sim_outputs():
+        out = sim.outputs()
+        return np.array([float(out[table[n].key]) if table[n].index is None else float(out[table[n].key][table[n].index])
+                         for n in names])
+
+    try:
+        got, ref = [inst.get()], [sim_outputs()]
+        for k in range(10):
+            if k == 4:
+                inst.set(**change)
+                sim.inputs = dataclasses.replace(sim.inputs, **change)
+            assert inst.step(0.01) == FMI_OK, inst.log
+            sim.do_step(0.01)
+            got.append(inst.get())
+            ref.append(sim_outputs())
+        got, ref = np.array(got), np.array(ref)
+        scale = np.abs(ref).max(axis=0)
+        tol = np.where(scale > 1e-6, 1e-10 * scale, 1e-6)
+        bad = [(n, e) for n, e, t in zip(names, np.abs(got - ref).max(axis=0), tol) if not e <= t]
+        assert not bad, bad
+        # the change did something: a run without it ends elsewhere
+        unchanged = Simulator(RotorParameters(n_blades=N_BLADES, **params))
+        for _ in range(10):
+            unchanged.do_step(0.01)
+        sim = unchanged
+        assert not np.allclose(sim_outputs(), ref[-1], rtol=1e-6)
+    finally:
+        inst.free()
