@@ -672,8 +672,9 @@ FMI2_EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingO
 {
     Instance *inst = as_instance(c);
     if (!inst) return fmi2Error;
-    if (nCategories == 0) {
-        for (int k = 0; k < N_CATEGORIES; k++) inst->log_on[k] = loggingOn ? 1 : 0;
+    if (nCategories == 0) {   /* the debug categories (the status ones stay on), as the Python FMU */
+        for (int k = 0; k < N_CATEGORIES; k++)
+            if (!LOG_CATEGORY_DEFAULT[k]) inst->log_on[k] = loggingOn ? 1 : 0;
         return fmi2OK;
     }
     if (!categories) return error(inst, "fmi2SetDebugLogging: %zu categories but no array", nCategories);
