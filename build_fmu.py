@@ -380,6 +380,7 @@ NATIVE_LOG_CATEGORIES = (
     ("logStatusError", "status", "fmi2Error: a call the FMU rejected (argument, value reference, call sequence, "
                                  "FMU state, model.bin); nothing was changed"),
     ("logStatusFatal", "status", "fmi2Fatal (not used)"),
+    ("logInitialization", "debug", "start-up summary: model size, integrator"),
     ("logStep", "debug", "every communication step: time, step size, the integrator's totals"),
 )
 NATIVE_CAPABILITIES = dict(CAPABILITIES, canInterpolateInputs="false")

@@ -7,7 +7,7 @@ Builds both FMUs into a temporary directory, then, ``repeat`` times each, in a f
 process: the CPU time (time.process_time) of ``fmpy.simulate_fmu`` alone (instantiation, every
 step, the outputs; not the interpreter's start-up nor fmpy's import); and the native FMU
 through the plain C host (tests/c_host/rotorblade_host.c), the child's CPU time (rusage: user +
-sys) of the whole process.  Prints the medians.
+sys) of the whole process, and the Python FMU through the same host.  Prints the medians.
 """
 from __future__ import annotations
 
@@ -55,9 +55,11 @@ def main(argv=None) -> int:
         d = Path(d)
         native = build_fmu.build_native(out=d / "RotorBladeNative.fmu", check=False, quiet=True)
         python = build_fmu.build(out=d / "RotorBlade.fmu", check=False, quiet=True)
-        native_dir = d / "native"
+        native_dir, python_dir = d / "native", d / "python"
         with zipfile.ZipFile(native) as z:
             z.extractall(native_dir)
+        with zipfile.ZipFile(python) as z:
+            z.extractall(python_dir)
         cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")
         host = d / "rotorblade_host"
         subprocess.run([cc, "-O1", "-o", str(host), str(ROOT / "tests" / "c_host" / "rotorblade_host.c"), "-ldl",
@@ -65,7 +67,10 @@ def main(argv=None) -> int:
         results = {}
         for name, fn in (("fmpy, native FMU", lambda: fmpy_cpu(native, env)),
                          ("fmpy, Python FMU", lambda: fmpy_cpu(python, env)),
-                         ("C host, native FMU", lambda: host_cpu(host, native_dir, env))):
+                         ("C host, native FMU", lambda: host_cpu(host, native_dir, env)),
+                         # the Python FMU finds the building interpreter (compiled in) and checks it
+                         # in a child process: that child's CPU time is counted too
+                         ("C host, Python FMU", lambda: host_cpu(host, python_dir, env))):
             runs = [fn() for _ in range(args.repeat)]
             results[name] = runs
             print(f"{name}: median {statistics.median(runs):.4f} s CPU  (runs: {', '.join(f'{x:.4f}' for x in runs)})")

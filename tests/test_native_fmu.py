@@ -432,3 +432,26 @@ def test_other_configurations_match_simulator(params, change, tmp_path):
         assert not np.allclose(sim_outputs(), ref[-1], rtol=1e-6)
     finally:
         inst.free()
+
+
+# ---------------------------------------------------------------------- misuse from C
+@pytest.fixture(scope="module")
+def hostile():
+    return fmu_support.compiled("rotorblade_hostile.c", "-ldl", "-lpthread")
+
+
+@pytest.mark.parametrize("case", ["uris", "pointers", "states", "vr", "cycles", "logging", "threads"])
+def test_hostile_c_host(hostile, native_fmu, native_dir, case, tmp_path):
+    """tests/c_host/rotorblade_hostile.c, the misuse cases of the Python FMU (test_fmu_robustness.py):
+    resource URIs (percent-encoded and raw, in a directory that needs escaping), NULL/garbage/freed
+    components and states, double frees, value references >= 2^31, 200 instantiate/free cycles
+    with flat memory, log categories, two copies instantiated at once from two threads."""
+    if case == "uris":
+        dirs = [fmu_support.unzip(native_fmu, tmp_path / "x#1 é% a")]
+    elif case == "threads":
+        dirs = [native_dir, fmu_support.unzip(native_fmu, tmp_path / "copy")]
+    else:
+        dirs = [native_dir]
+    r = fmu_support.run([hostile, case, *dirs], cwd=tmp_path)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert f"ok {case}" in r.stdout and "BAD CATEGORY" not in r.stderr

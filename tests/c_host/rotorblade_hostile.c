@@ -109,6 +109,17 @@ static char *slurp(const char *path)
 }
 
 static char *xml;
+static char model_identifier[256] = "RotorBlade";
+/* the variable's ScalarVariable tag has this attribute (e.g. causality="parameter") */
+static int has_attribute(const char *name, const char *attribute)
+{
+    char pat[300];
+    snprintf(pat, sizeof pat, "name=\"%s\"", name);
+    const char *p = strstr(xml, pat);
+    const char *end = p ? strchr(p, '>') : NULL;
+    const char *a = p ? strstr(p, attribute) : NULL;
+    return a && end && a < end;
+}
 static VR vr_of(const char *name)
 {
     char pat[300];
@@ -137,7 +148,9 @@ static void *lib_load(const char *dir)
         strcat(categories, name);
         strcat(categories, "|");
     }
-    snprintf(path, sizeof path, "%s/binaries/linux64/RotorBlade.so", dir);
+    const char *cs = strstr(xml, "modelIdentifier=\"");
+    if (cs) sscanf(cs + 17, "%255[^\"]", model_identifier);
+    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, model_identifier);
     void *h = dlopen(path, RTLD_NOW | RTLD_LOCAL);
     if (!h) {
         fprintf(stderr, "dlopen: %s\n", dlerror());
@@ -180,7 +193,8 @@ static fmi2Component ready(const char *dir, const char *name)
     VR vs[2] = {vr_of("fidelity"), vr_of("integrator")};
     CHECK(F.setup(c, 0, 0, 0, 0, 0) == OK);
     CHECK(F.enter(c) == OK);
-    CHECK(F.set_string(c, vs, 2, rigid) == OK);
+    /* a quick model where the parameters can be set (RotorBlade; RotorBladeNative has them baked) */
+    if (has_attribute("fidelity", "causality=\"parameter\"")) CHECK(F.set_string(c, vs, 2, rigid) == OK);
     CHECK(F.exit_init(c) == OK);
     return c;
 }
@@ -253,7 +267,8 @@ static void case_pointers(const char *dir)
     CHECK(F.set_real(c, NULL, 3, &x) == ERROR);
     const char *nul[1] = {NULL};
     CHECK(F.set_string(c, &vs, 1, nul) == ERROR);
-    CHECK(F.get_string(c, &vs, 1, &s) == OK && s && strcmp(s, "rigid") == 0);
+    CHECK(F.get_string(c, &vs, 1, &s) == OK && s &&
+          strcmp(s, has_attribute("fidelity", "causality=\"parameter\"") ? "rigid" : "modal") == 0);
     CHECK(F.get_state(c, NULL) == ERROR);
     fmi2FMUstate bogus = (fmi2FMUstate)garbage;
     CHECK(F.get_state(c, &bogus) == ERROR);      /* neither NULL nor a state */

@@ -82,7 +82,7 @@ typedef struct {
 static const char *const LOG_CATEGORY_NAMES[] = {RBN_LOG_CATEGORIES(X_NAME)};
 static const int LOG_CATEGORY_DEFAULT[] = {RBN_LOG_CATEGORIES(X_ON)};
 #define N_CATEGORIES ((int)(sizeof LOG_CATEGORY_NAMES / sizeof LOG_CATEGORY_NAMES[0]))
-enum { CAT_WARNING, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_STEP };  /* the order of RBN_LOG_CATEGORIES */
+enum { CAT_WARNING, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_INITIALIZATION, CAT_STEP };  /* the order of RBN_LOG_CATEGORIES */
 
 /* ---- model.bin (see bake.py) ----------------------------------------------------------- */
 #define MODEL_MAGIC "RBNMODEL"
@@ -134,15 +134,20 @@ typedef struct {
     double time, start_time, stop_time;
     double inputs[N_IN];  /* the input variables' values (act from the next fmi2DoStep on) */
     char msg[512];
+    /* the FMU states this instance handed out and not yet freed (freed with the instance) */
+    struct FmuState **states;
+    size_t n_states, cap_states;
 } Instance;
 
-typedef struct {
+typedef struct FmuState {
     uint32_t magic;
     size_t state_bytes;
     int mode, stop_defined;
     double time, start_time, stop_time, inputs[N_IN];
     unsigned char *sim;
 } FmuState;
+
+static void free_state(FmuState *st);
 
 /* ---- logging ------------------------------------------------------------------------- */
 static void log_msg(const Instance *inst, fmi2Status status, int category, const char *fmt, ...)
@@ -179,10 +184,71 @@ static fmi2Status error(const Instance *inst, const char *fmt, ...)
     return fmi2Error;
 }
 
+/* The live instances: a component pointer is looked up here before it is dereferenced, so a
+ * NULL, garbage or freed pointer is fmi2Error, never a crash.  A spin lock (GCC builtins, no
+ * libpthread) guards the list: instances may be created and freed from several threads. */
+static volatile int registry_lock = 0;
+static Instance **live = NULL;
+static size_t n_live = 0, cap_live = 0;
+
+static void lock(void)
+{
+    while (__sync_lock_test_and_set(&registry_lock, 1))
+        ;
+}
+static void unlock(void) { __sync_lock_release(&registry_lock); }
+
+static int register_instance(Instance *inst)
+{
+    int ok = 1;
+    lock();
+    if (n_live == cap_live) {
+        size_t cap = cap_live ? 2 * cap_live : 16;
+        Instance **grown = (Instance **)realloc(live, cap * sizeof *grown);
+        if (grown) {
+            live = grown;
+            cap_live = cap;
+        } else {
+            ok = 0;
+        }
+    }
+    if (ok) live[n_live++] = inst;
+    unlock();
+    return ok;
+}
+
+/* 1 if inst was live (and is no longer) */
+static int unregister_instance(const Instance *inst)
+{
+    int found = 0;
+    lock();
+    for (size_t k = 0; k < n_live; k++)
+        if (live[k] == inst) {
+            live[k] = live[--n_live];
+            found = 1;
+            break;
+        }
+    if (n_live == 0) {
+        free(live);
+        live = NULL;
+        cap_live = 0;
+    }
+    unlock();
+    return found;
+}
+
 static Instance *as_instance(fmi2Component c)
 {
-    Instance *inst = (Instance *)c;
-    return (inst && inst->magic == INSTANCE_MAGIC) ? inst : NULL;
+    Instance *found = NULL;
+    if (!c) return NULL;
+    lock();
+    for (size_t k = 0; k < n_live; k++)
+        if (live[k] == (Instance *)c) {
+            found = live[k];
+            break;
+        }
+    unlock();
+    return found;
 }
 
 /* ---- the state block ---------------------------------------------------------------- */
@@ -366,8 +432,14 @@ static unsigned char *read_whole_file(const char *path, size_t *size, char *err,
     return buf;
 }
 
-/* a file: URI of the resources directory -> a path (percent-decoded); 0 if not a local file URI */
-static int uri_to_path(const char *uri, char *path, size_t n)
+static int hex_value(int c)
+{
+    return c >= '0' && c <= '9' ? c - '0' : c >= 'a' && c <= 'f' ? c - 'a' + 10 : c >= 'A' && c <= 'F' ? c - 'A' + 10 : -1;
+}
+
+/* a file: URI of the resources directory -> a path (percent-decoded if `decode`); 0 if not a
+ * local file URI or a bad escape */
+static int uri_to_path(const char *uri, int decode, char *path, size_t n)
 {
     const char *p;
     if (strncmp(uri, "file:///", 8) == 0) p = uri + 7;
@@ -377,10 +449,10 @@ static int uri_to_path(const char *uri, char *path, size_t n)
     size_t k = 0;
     for (; *p; p++) {
         int c = (unsigned char)*p;
-        if (c == '%') {
-            unsigned v;
-            if (!p[1] || !p[2] || sscanf(p + 1, "%2x", &v) != 1) return 0;
-            c = (int)v;
+        if (c == '%' && decode) {
+            int hi = hex_value((unsigned char)p[1]), lo = hi < 0 ? -1 : hex_value((unsigned char)p[2]);
+            if (hi < 0 || lo < 0 || (hi == 0 && lo == 0)) return 0;
+            c = 16 * hi + lo;
             p += 2;
         }
         if (k + 1 >= n) return 0;
@@ -397,14 +469,20 @@ enum { SPEC_N_INT = 11, SPEC_N_REAL = 25, SPEC_N_ARRAYS = 20, GUARD_N = 5 };
 static int load_model(Instance *inst, const char *resources, char *err, size_t errlen)
 {
     char dir[4096], path[4200];
-    if (!uri_to_path(resources, dir, sizeof dir)) {
-        snprintf(err, errlen, "fmuResourceLocation '%s' is not a local file: URI", resources);
-        return 1;
-    }
-    snprintf(path, sizeof path, "%s/model.bin", dir);
     size_t size = 0;
-    unsigned char *data = read_whole_file(path, &size, err, errlen);
+    unsigned char *data = NULL;
+    /* percent-encoded (as the standard has it), else the characters as they are (some importers
+     * pass raw paths) */
+    for (int decode = 1; decode >= 0 && !data; decode--) {
+        if (!uri_to_path(resources, decode, dir, sizeof dir)) {
+            if (!err[0]) snprintf(err, errlen, "fmuResourceLocation '%s' is not a local file: URI", resources);
+            continue;
+        }
+        snprintf(path, sizeof path, "%s/model.bin", dir);
+        data = read_whole_file(path, &size, err, errlen);
+    }
     if (!data) return 1;
+    err[0] = 0;
     const uint16_t one = 1;
     Reader r = {data, size, 0, ""};
     int ok = 0;
@@ -570,6 +648,8 @@ done:
 static void free_instance(Instance *inst)
 {
     if (!inst) return;
+    for (size_t k = 0; k < inst->n_states; k++) free_state(inst->states[k]);
+    free(inst->states);
     if (inst->model) rk_free(inst->model);
     free(inst->atol_q);
     free(inst->typical_q);
@@ -607,7 +687,8 @@ FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
                                           fmi2Boolean visible, fmi2Boolean loggingOn)
 {
     (void)visible;
-    if (!functions) return NULL;
+    static const fmi2CallbackFunctions no_callbacks = {NULL, NULL, NULL, NULL, NULL};
+    if (!functions) functions = &no_callbacks;   /* runs, silently */
     Instance *inst = (Instance *)calloc(1, sizeof(Instance));
     if (!inst) {
         if (functions->logger)
@@ -658,13 +739,18 @@ FMI2_EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuT
     }
     point_memory(inst);
     reset_values(inst);
+    if (!register_instance(inst)) {
+        log_msg(inst, fmi2Error, CAT_ERROR, "fmi2Instantiate: out of memory");
+        free_instance(inst);
+        return NULL;
+    }
     return inst;
 }
 
 FMI2_EXPORT void fmi2FreeInstance(fmi2Component c)
 {
-    Instance *inst = as_instance(c);
-    if (inst) free_instance(inst);
+    /* unknown, garbage or freed pointers are ignored */
+    if (c && unregister_instance((Instance *)c)) free_instance((Instance *)c);
 }
 
 FMI2_EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
@@ -745,6 +831,10 @@ FMI2_EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     inst->pool_valid = 0;
     inst->time = inst->start_time;
     inst->mode = MODE_STEP_COMPLETE;
+    log_msg(inst, fmi2OK, CAT_INITIALIZATION,
+            "initialised at t = %.17g s: %d blades, %d coordinates, the model baked into resources/model.bin, "
+            "generalized-alpha with max_step %g s, rtol %g", inst->time, inst->nb, inst->nq, inst->cfg.max_step,
+            inst->cfg.rtol);
     return fmi2OK;
 }
 
@@ -1079,9 +1169,9 @@ FMI2_EXPORT fmi2Status fmi2CancelStep(fmi2Component c)
 /* ---- status --------------------------------------------------------------------------- */
 FMI2_EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
 {
-    (void)s;
     Instance *inst = as_instance(c);
-    if (!inst || !value) return fmi2Error;
+    if (!inst) return fmi2Error;
+    if (!value || s < fmi2DoStepStatus || s > fmi2Terminated) return error(inst, "fmi2GetStatus: bad arguments");
     *value = fmi2OK;
     return fmi2Discard;    /* fmi2DoStepStatus: no asynchronous steps */
 }
@@ -1089,7 +1179,8 @@ FMI2_EXPORT fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fm
 FMI2_EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
 {
     Instance *inst = as_instance(c);
-    if (!inst || !value) return fmi2Error;
+    if (!inst) return fmi2Error;
+    if (!value || s < fmi2DoStepStatus || s > fmi2Terminated) return error(inst, "fmi2GetRealStatus: bad arguments");
     if (s == fmi2LastSuccessfulTime) {
         *value = inst->time;
         return fmi2OK;
@@ -1100,9 +1191,9 @@ FMI2_EXPORT fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s
 
 FMI2_EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
 {
-    (void)s;
     Instance *inst = as_instance(c);
-    if (!inst || !value) return fmi2Error;
+    if (!inst) return fmi2Error;
+    if (!value || s < fmi2DoStepStatus || s > fmi2Terminated) return error(inst, "fmi2GetIntegerStatus: bad arguments");
     *value = 0;
     return fmi2Discard;
 }
@@ -1110,7 +1201,8 @@ FMI2_EXPORT fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKin
 FMI2_EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
 {
     Instance *inst = as_instance(c);
-    if (!inst || !value) return fmi2Error;
+    if (!inst) return fmi2Error;
+    if (!value || s < fmi2DoStepStatus || s > fmi2Terminated) return error(inst, "fmi2GetBooleanStatus: bad arguments");
     if (s == fmi2Terminated) {   /* the last step was discarded and not yet retried */
         *value = inst->discarded;
         return fmi2OK;
@@ -1121,18 +1213,61 @@ FMI2_EXPORT fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKin
 
 FMI2_EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
 {
-    (void)s;
     Instance *inst = as_instance(c);
-    if (!inst || !value) return fmi2Error;
+    if (!inst) return fmi2Error;
+    if (!value || s < fmi2DoStepStatus || s > fmi2Terminated) return error(inst, "fmi2GetStringStatus: bad arguments");
     *value = "";
     return fmi2Discard;
 }
 
 /* ---- FMU state -------------------------------------------------------------------------- */
+/* a state of this instance's list (never dereferenced before it is found there) */
 static FmuState *as_state(const Instance *inst, fmi2FMUstate s)
 {
-    FmuState *st = (FmuState *)s;
-    return (st && st->magic == STATE_MAGIC && st->state_bytes == inst->state_bytes) ? st : NULL;
+    if (!s) return NULL;
+    for (size_t k = 0; k < inst->n_states; k++)
+        if (inst->states[k] == (FmuState *)s) return inst->states[k];
+    return NULL;
+}
+
+static FmuState *new_state(Instance *inst)
+{
+    if (inst->n_states == inst->cap_states) {
+        size_t cap = inst->cap_states ? 2 * inst->cap_states : 8;
+        FmuState **grown = (FmuState **)realloc(inst->states, cap * sizeof *grown);
+        if (!grown) return NULL;
+        inst->states = grown;
+        inst->cap_states = cap;
+    }
+    FmuState *st = (FmuState *)calloc(1, sizeof(FmuState));
+    unsigned char *sim = (unsigned char *)malloc(inst->state_bytes);
+    if (!st || !sim) {
+        free(st);
+        free(sim);
+        return NULL;
+    }
+    st->magic = STATE_MAGIC;
+    st->state_bytes = inst->state_bytes;
+    st->sim = sim;
+    inst->states[inst->n_states++] = st;
+    return st;
+}
+
+static void free_state(FmuState *st)
+{
+    st->magic = 0;
+    free(st->sim);
+    free(st);
+}
+
+static void forget_state(Instance *inst, FmuState *st)
+{
+    for (size_t k = 0; k < inst->n_states; k++)
+        if (inst->states[k] == st) {
+            inst->states[k] = inst->states[--inst->n_states];
+            break;
+        }
+    free_state(st);
 }
 
 FMI2_EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
@@ -1142,18 +1277,7 @@ FMI2_EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
     if (!FMUstate) return error(inst, "fmi2GetFMUstate: NULL FMUstate pointer");
     FmuState *st = *FMUstate ? as_state(inst, *FMUstate) : NULL;
     if (*FMUstate && !st) return error(inst, "fmi2GetFMUstate: *FMUstate is not a state of this FMU (nor NULL)");
-    if (!st) {
-        st = (FmuState *)calloc(1, sizeof(FmuState));
-        unsigned char *sim = (unsigned char *)malloc(inst->state_bytes);
-        if (!st || !sim) {
-            free(st);
-            free(sim);
-            return error(inst, "fmi2GetFMUstate: out of memory");
-        }
-        st->magic = STATE_MAGIC;
-        st->state_bytes = inst->state_bytes;
-        st->sim = sim;
-    }
+    if (!st && !(st = new_state(inst))) return error(inst, "fmi2GetFMUstate: out of memory");
     st->mode = inst->mode;
     st->stop_defined = inst->stop_defined;
     st->time = inst->time;
@@ -1187,12 +1311,11 @@ FMI2_EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
     Instance *inst = as_instance(c);
     if (!inst) return fmi2Error;
-    if (!FMUstate || !*FMUstate) return fmi2OK;
+    if (!FMUstate) return error(inst, "fmi2FreeFMUstate: NULL FMUstate pointer");
+    if (!*FMUstate) return fmi2OK;
     FmuState *st = as_state(inst, *FMUstate);
-    if (!st) return error(inst, "fmi2FreeFMUstate: not an FMU state of this FMU");
-    st->magic = 0;
-    free(st->sim);
-    free(st);
+    if (!st) return error(inst, "fmi2FreeFMUstate: not a live FMU state of this instance (freed already?)");
+    forget_state(inst, st);
     *FMUstate = NULL;
     return fmi2OK;
 }
@@ -1278,21 +1401,19 @@ FMI2_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte s
     double have;
     memcpy(&have, block + 8 * S_HAVE_MEMORY, 8);
     if (have != 0.0 && have != 1.0) return error(inst, "fmi2DeSerializeFMUstate: corrupt state (memory flag)");
-    FmuState *st = (FmuState *)calloc(1, sizeof(FmuState));
-    unsigned char *sim = (unsigned char *)malloc(inst->state_bytes);
-    if (!st || !sim) {
-        free(st);
-        free(sim);
-        return error(inst, "fmi2DeSerializeFMUstate: out of memory");
-    }
+    double model_t;
+    memcpy(&model_t, block + 8 * S_T, 8);
+    if (!(model_t >= 0) || fabs(times[1] + model_t - times[0]) > 1e-6 * (1.0 + fabs(times[0])))
+        return error(inst, "fmi2DeSerializeFMUstate: time %.17g s does not match start time %.17g s + model time "
+                     "%.17g s", times[0], times[1], model_t);
+    FmuState *st = new_state(inst);
+    if (!st) return error(inst, "fmi2DeSerializeFMUstate: out of memory");
+    unsigned char *sim = st->sim;
     memcpy(sim, block, inst->state_bytes);
     /* the LU factors and pivots of a state from outside are not trusted: factorised again from the
      * Jacobian at the next step (as CompiledGeneralizedAlpha.set_memory does) */
     double *scal = (double *)(void *)sim + off_scal(inst);
     scal[5] = 0.0;
-    st->magic = STATE_MAGIC;
-    st->state_bytes = inst->state_bytes;
-    st->sim = sim;
     st->mode = mode;
     st->stop_defined = stop_defined;
     st->time = times[0];
