@@ -163,6 +163,57 @@ def test_paper_scene_matches_simulator(native_fmu, md):
     assert np.ptp(r["phi"]) > 1e-3 and np.ptp(r["beta"]) > 10
 
 
+def test_same_steps_bit_identical_to_simulator(native_dir, md):
+    """Stepped with exactly the Simulator's step size, the native FMU gives the same bits as
+    Simulator.do_step: the same kernel calls with the same arguments, over the whole paper scene."""
+    names = _outputs(md)
+    ref = _reference_outputs(names, 200, 0.01)
+    a = Instance(native_dir, md, "bits")
+    try:
+        assert np.array_equal(a.get(), ref[0])
+        for k in range(1, 201):
+            assert a.step(0.01) == FMI_OK, a.log
+            got = a.get()
+            assert np.array_equal(got, ref[k]), (k, [n for n, x, y in zip(names, got, ref[k]) if x != y])
+    finally:
+        a.free()
+
+
+def test_model_bin_holds_the_simulators_data(native_dir):
+    """resources/model.bin: the rk_spec of CompiledRotorModel, the integrator's configuration, y0,
+    the initial energies and the guard, as the Simulator has them."""
+    from rotor_fmu.fmu.native.bake import GA_INT_FIELDS, GA_REAL_FIELDS, read_model_bin
+    from rotor_fmu.kernel import SPEC_ARRAY_FIELDS, SPEC_REAL_FIELDS, load, spec_fields
+    from rotor_fmu.parameters import RotorParameters
+    from rotor_fmu.simulation import ENERGY_GUARD_FRACTION, Simulator
+    d = read_model_bin((native_dir / "resources" / "model.bin").read_bytes())
+    assert d["kernel_version"] == load().rk_version()
+    sim = Simulator(RotorParameters(n_blades=N_BLADES))
+    ints, reals, arrays = spec_fields(sim.model)
+    assert list(d["sizes"]) == [ints["nb"], ints["g"], ints["n"], sim.n_q, sim.model.n_work, sim.y.size]
+    assert list(d["spec_real"]) == [reals[k] for k in SPEC_REAL_FIELDS]
+    for k in SPEC_ARRAY_FIELDS:
+        assert np.array_equal(d[k], arrays[k].ravel()), k
+    cfg = sim.integrator._cfg
+    assert list(d["ga_real"]) == [getattr(cfg, k) for k in GA_REAL_FIELDS]
+    assert list(d["ga_int"]) == [getattr(cfg, k) for k in GA_INT_FIELDS]
+    assert np.array_equal(d["atol_q"], sim.integrator.atol_q) and np.array_equal(d["y0"], sim.y)
+    assert np.array_equal(d["energy0"], sim.energy0)
+    assert d["guard"][0] == sim._energy_floor and d["guard"][1] == ENERGY_GUARD_FRACTION
+
+
+def test_constants_read_back(native_dir, md):
+    a = Instance(native_dir, md, "constants")
+    try:
+        f = a.fmu
+        assert f.getString([a.vr("fidelity")]) == [b"modal"]
+        assert f.getInteger([a.vr("n_blades")]) == [N_BLADES]
+        assert f.getReal([a.vr("rtol")]) == [1e-4]
+        assert [bool(x) for x in f.getBoolean([a.vr("stiffening")])] == [True]
+    finally:
+        a.free()
+
+
 # ---------------------------------------------------------------------- failures and errors
 def _run(inst, n, h=0.01):
     for _ in range(n):
@@ -282,6 +333,10 @@ def test_wrong_calls_are_errors_and_the_instance_stays_usable(native_dir, md):
         assert a.call(fmu.fmi2DoStep, a.t + 1.0, 0.01, 1) == FMI_ERROR                 # wrong time
         assert a.call(fmu.fmi2EnterInitializationMode) == FMI_ERROR                    # out of sequence
         assert a.call(fmu.fmi2SetRealInputDerivatives, out_vr, 1, (c_int * 1)(1), x) == FMI_ERROR
+        before = _state_probe(a)
+        assert a.step(1e300) == FMI_DISCARD                                            # > 1e6 internal steps
+        assert any("internal steps" in m for m in a.messages(FMI_DISCARD))
+        assert np.array_equal(before[0], _state_probe(a)[0])
         errors = a.messages(FMI_ERROR)
         assert any("unknown value reference" in m for m in errors) and any("not allowed now" in m for m in errors)
         assert np.array_equal(a.get(), b.get())
@@ -289,6 +344,26 @@ def test_wrong_calls_are_errors_and_the_instance_stays_usable(native_dir, md):
     finally:
         a.free()
         b.free()
+
+
+def test_stop_time_and_sequence(native_dir, md):
+    """A step past the stop time of fmi2SetupExperiment, a step before initialisation or after
+    fmi2Terminate: fmi2Error; outputs stay readable after fmi2Terminate."""
+    a = Instance(native_dir, md, "stop", initialize=False)
+    try:
+        f = a.fmu
+        assert a.call(f.fmi2DoStep, 0.0, 0.01, 1) == FMI_ERROR          # not initialised
+        f.setupExperiment(startTime=0.0, stopTime=0.02)
+        f.enterInitializationMode()
+        f.exitInitializationMode()
+        assert a.step(0.01) == FMI_OK and a.step(0.01) == FMI_OK
+        assert a.call(f.fmi2DoStep, a.t, 0.01, 1) == FMI_ERROR          # beyond the stop time
+        assert any("beyond the stop time" in m for m in a.messages(FMI_ERROR))
+        f.terminate()
+        assert np.all(np.isfinite(a.get()))
+        assert a.call(f.fmi2DoStep, a.t, 0.01, 1) == FMI_ERROR
+    finally:
+        a.free()
 
 
 def test_two_instances_are_independent(native_dir, md):
