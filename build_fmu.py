@@ -2,6 +2,7 @@
 """Build the RotorBlade FMI 2.0 co-simulation FMU.
 
     python build_fmu.py [--blades N] [--out dist/RotorBlade.fmu] [--no-check]
+    python build_fmu.py --native [--set NAME=VALUE ...]   # RotorBladeNative.fmu, no Python at run time
 
 1. ``resources/``: the ``rotor_fmu`` package (``.py`` files and any compiled
    ``.so`` in it; the slave is ``rotor_fmu/fmu/rotorblade_slave.py``) and
@@ -555,7 +556,7 @@ def check_fmu(path: Path, quiet: bool = False) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--blades", type=int, default=4, help="number of blades (fixed in the FMU), default 4")
+    ap.add_argument("--blades", type=int, default=None, help="number of blades (fixed in the FMU), default 4")
     ap.add_argument("--out", default=str(DEFAULT_OUT), help="output file, default dist/RotorBlade.fmu")
     ap.add_argument("--no-check", action="store_true", help="skip fmpy validate and the short simulation")
     ap.add_argument("--cc", default=None, help="C compiler (default $CC or cc)")
@@ -564,18 +565,32 @@ def main(argv=None) -> int:
     ap.add_argument("--print-variables", action="store_true",
                     help="print the variable table (markdown, as in docs/fmu.md) and exit")
     ap.add_argument("--native", action="store_true",
-                    help="build RotorBladeNative.fmu instead: the compiled kernel without Python, the default "
-                         "parameters baked in (default --out dist/RotorBladeNative.fmu)")
+                    help="build RotorBladeNative.fmu instead: the compiled kernel without Python, the parameters "
+                         "baked in (default --out dist/RotorBladeNative.fmu)")
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="with --native: a parameter value to bake in instead of its default (repeatable)")
     args = ap.parse_args(argv)
+    if args.set and not args.native:
+        ap.error("--set is for --native (the Python FMU's parameters are set at run time)")
     if args.native:
         out = DEFAULT_NATIVE_OUT if args.out == str(DEFAULT_OUT) else args.out
         try:
-            path = build_native(args.blades, out, check=not args.no_check, cc=args.cc)
+            from rotor_fmu.settings import make_parameters, parse_assignments
+            values, inputs = parse_assignments(args.set)
+            if inputs:
+                raise ValueError(f"--set {', '.join(inputs)}: inputs are set at run time, not baked in")
+            if args.blades is not None and values.setdefault("n_blades", args.blades) != args.blades:
+                raise ValueError("--blades and --set n_blades disagree")
+            values.setdefault("n_blades", 4)
+            params = make_parameters(values)
+            path = build_native(params.n_blades, out, check=not args.no_check, cc=args.cc, params=params)
         except Exception as e:  # noqa: BLE001
             print(f"build_fmu.py --native: {type(e).__name__}: {e}", file=sys.stderr)
             return 1
         print(path)
         return 0
+    if args.blades is None:
+        args.blades = 4
     if args.print_variables:
         print(variables_markdown(args.blades), end="")
         return 0

@@ -530,3 +530,45 @@ def test_hostile_c_host(hostile, native_fmu, native_dir, case, tmp_path):
     r = fmu_support.run([hostile, case, *dirs], cwd=tmp_path)
     assert r.returncode == 0, r.stdout + r.stderr
     assert f"ok {case}" in r.stdout and "BAD CATEGORY" not in r.stderr
+
+
+def test_cli_bakes_other_parameters(tmp_path):
+    """python build_fmu.py --native --blades 3 --set fidelity=rigid --set k_flap=25000 (no elastic
+    coordinates: empty basis arrays in model.bin): the constants say so, and steps equal the
+    Simulator of those parameters bit for bit; an input in --set is refused."""
+    import sys
+
+    from rotor_fmu.fmu import rotorblade_slave as slave
+    from rotor_fmu.parameters import RotorParameters
+    from rotor_fmu.simulation import Simulator
+    if not (shutil.which("cc") or shutil.which("gcc")):
+        pytest.skip("no C compiler")
+    root = fmu_support.ROOT
+    out = tmp_path / "rigid.fmu"
+    cmd = [sys.executable, str(root / "build_fmu.py"), "--native", "--no-check", "--blades", "3", "--set",
+           "fidelity=rigid", "--set", "k_flap=25000", "--out", str(out)]
+    env = dict(fmu_support.host_env(), PYTHONPATH=str(root), PATH=__import__("os").environ["PATH"])
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode == 0, r.stderr
+    bad = subprocess.run(cmd[:-2] + ["--set", "shaft_torque=1", "--out", str(tmp_path / "bad.fmu")],
+                         capture_output=True, text=True, env=env, timeout=300)
+    assert bad.returncode == 1 and "inputs are set at run time" in bad.stderr
+    d = fmu_support.unzip(out, tmp_path / "rigid")
+    md = fmpy.read_model_description(str(d))
+    const = {v.name: v.start for v in md.modelVariables if v.causality == "local"}
+    assert const["fidelity"] == "rigid" and float(const["k_flap"]) == 25000.0 and int(const["n_blades"]) == 3
+    names = _outputs(md)
+    assert "blade[3].phi" in names and "blade[4].phi" not in names
+    sim = Simulator(RotorParameters(n_blades=3, fidelity="rigid", k_flap=25000.0))
+    table = {v.name: v for v in slave.variable_table(3)}
+    inst = Instance(d, md, "rigid")
+    try:
+        for _ in range(20):
+            assert inst.step(0.01) == FMI_OK, inst.log
+            sim.do_step(0.01)
+            out = sim.outputs()
+            ref = [float(out[table[n].key]) if table[n].index is None else float(out[table[n].key][table[n].index])
+                   for n in names]
+            assert np.array_equal(inst.get(), ref)
+    finally:
+        inst.free()
