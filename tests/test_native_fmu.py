@@ -430,6 +430,29 @@ def test_fmu_state_round_trip(native_dir, md):
         a.free()
 
 
+def test_fmu_state_of_one_instance_set_on_another(native_dir, md):
+    """A state taken from instance a continues identically on a fresh instance b (as the Python FMU
+    allows); freed through b it is gone for a as well; freeing a releases its remaining states."""
+    from fmpy.fmi1 import FMICallException
+    a = Instance(native_dir, md, "a")
+    b = Instance(native_dir, md, "b")
+    try:
+        _run(a, 3)
+        state = a.fmu.getFMUstate()
+        t0 = a.t
+        after_a = _run(a, 2)
+        b.fmu.setFMUstate(state)
+        b.t = t0
+        assert np.array_equal(_run(b, 2), after_a)
+        b.fmu.freeFMUstate(state)
+        with pytest.raises(FMICallException):
+            a.fmu.setFMUstate(state)
+        a.fmu.getFMUstate()         # left to fmi2FreeInstance
+    finally:
+        a.free()
+        b.free()
+
+
 # ---------------------------------------------------------------------- the C host
 def test_c_host_runs_native_fmu(native_fmu, native_dir, md, tmp_path):
     """tests/c_host/rotorblade_host.c (no Python in the process): runs the native FMU with the FMU-state

@@ -1221,27 +1221,50 @@ FMI2_EXPORT fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind
 }
 
 /* ---- FMU state -------------------------------------------------------------------------- */
-/* a state of this instance's list (never dereferenced before it is found there) */
-static FmuState *as_state(const Instance *inst, fmi2FMUstate s)
+/* The instance whose list holds state s (this one first: a state may also be set on another
+ * instance of this library, as with the Python FMU); call with the registry lock held. */
+static Instance *owner_of(Instance *inst, const FmuState *s)
+{
+    for (size_t k = 0; k < inst->n_states; k++)
+        if (inst->states[k] == s) return inst;
+    for (size_t j = 0; j < n_live; j++)
+        for (size_t k = 0; k < live[j]->n_states; k++)
+            if (live[j]->states[k] == s) return live[j];
+    return NULL;
+}
+
+/* a live state of this library's instances (never dereferenced before it is found) */
+static FmuState *as_state(Instance *inst, fmi2FMUstate s)
 {
     if (!s) return NULL;
-    for (size_t k = 0; k < inst->n_states; k++)
-        if (inst->states[k] == (FmuState *)s) return inst->states[k];
-    return NULL;
+    lock();
+    FmuState *st = owner_of(inst, (const FmuState *)s) ? (FmuState *)s : NULL;
+    unlock();
+    return (st && st->state_bytes == inst->state_bytes) ? st : NULL;
 }
 
 static FmuState *new_state(Instance *inst)
 {
-    if (inst->n_states == inst->cap_states) {
-        size_t cap = inst->cap_states ? 2 * inst->cap_states : 8;
-        FmuState **grown = (FmuState **)realloc(inst->states, cap * sizeof *grown);
-        if (!grown) return NULL;
-        inst->states = grown;
-        inst->cap_states = cap;
-    }
     FmuState *st = (FmuState *)calloc(1, sizeof(FmuState));
     unsigned char *sim = (unsigned char *)malloc(inst->state_bytes);
-    if (!st || !sim) {
+    int listed = 0;
+    if (st && sim) {
+        lock();
+        if (inst->n_states == inst->cap_states) {
+            size_t cap = inst->cap_states ? 2 * inst->cap_states : 8;
+            FmuState **grown = (FmuState **)realloc(inst->states, cap * sizeof *grown);
+            if (grown) {
+                inst->states = grown;
+                inst->cap_states = cap;
+            }
+        }
+        if (inst->n_states < inst->cap_states) {
+            inst->states[inst->n_states++] = st;
+            listed = 1;
+        }
+        unlock();
+    }
+    if (!listed) {
         free(st);
         free(sim);
         return NULL;
@@ -1249,7 +1272,6 @@ static FmuState *new_state(Instance *inst)
     st->magic = STATE_MAGIC;
     st->state_bytes = inst->state_bytes;
     st->sim = sim;
-    inst->states[inst->n_states++] = st;
     return st;
 }
 
@@ -1262,11 +1284,14 @@ static void free_state(FmuState *st)
 
 static void forget_state(Instance *inst, FmuState *st)
 {
-    for (size_t k = 0; k < inst->n_states; k++)
-        if (inst->states[k] == st) {
-            inst->states[k] = inst->states[--inst->n_states];
+    lock();
+    Instance *owner = owner_of(inst, st);
+    for (size_t k = 0; owner && k < owner->n_states; k++)
+        if (owner->states[k] == st) {
+            owner->states[k] = owner->states[--owner->n_states];
             break;
         }
+    unlock();
     free_state(st);
 }
 
