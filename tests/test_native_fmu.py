@@ -595,3 +595,33 @@ def test_cli_bakes_other_parameters(tmp_path):
             assert np.array_equal(inst.get(), ref)
     finally:
         inst.free()
+
+
+# ---------------------------------------------------------------------- another importer
+def test_libcosim_runs_native_fmu(native_fmu, md):
+    """libcosim (libcosimpy, C++) runs the paper scene (its steps are nanosecond counts converted to
+    seconds: h to rounding): the Simulator's numbers to 1e-12 of each output's magnitude."""
+    pytest.importorskip("libcosimpy")
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+    log_output_level(CosimLogLevel.ERROR)
+    names = ["omega", "phi", "tip_defl_y", "hub_torque", "energy"]
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    h, stop = float(md.defaultExperiment.stepSize), float(md.defaultExperiment.stopTime)
+    ex = CosimExecution.from_step_size(round(h * 1e9))
+    rotor = ex.add_local_slave(CosimLocalSlave(str(native_fmu), "rotor"))
+    obs = CosimObserver.create_time_series()
+    ex.add_observer(obs)
+    for name in names:
+        obs.start_time_series(rotor, vr[name], CosimVariableType.REAL)
+    assert ex.simulate_until(round(stop * 1e9))
+    n = round(stop / h) + 1
+    got = np.array([obs.time_series_real_samples(rotor, vr[name], 0, n)[2] for name in names]).T
+    ref = _reference_outputs(names, n - 1, h)
+    m = len(got)
+    assert m >= n - 1
+    rel = np.max(np.abs(got - ref[:m]) / np.abs(ref).max(axis=0))
+    assert rel < 1e-12, rel
