@@ -373,7 +373,8 @@ NATIVE_SOURCE = NATIVE_DIR / "rotorblade_native.c"
 KERNEL_DIR = PACKAGE / "_kernel"
 DEFAULT_NATIVE_OUT = ROOT / "dist" / f"{NATIVE_MODEL}.fmu"
 #: the kernel's flags (setup.py), plus a shared library exporting only the fmi2* functions
-NATIVE_CFLAGS = ("-O3", "-std=c99", "-fno-math-errno", "-fopenmp-simd", "-fPIC", "-shared", "-fvisibility=hidden")
+NATIVE_CFLAGS = ("-O3", "-std=c99", "-fno-math-errno", "-fopenmp-simd", "-Wno-psabi", "-fPIC", "-shared",
+                 "-fvisibility=hidden")
 #: the native FMU's log categories, in the order of rotorblade_native.c's CAT_* constants
 NATIVE_LOG_CATEGORIES = (
     ("logStatusWarning", "status", "messages with status fmi2Warning"),

@@ -21,11 +21,15 @@
 0. Start-up: instantiate + initialise (target <= 0.2 s).
 3. The same scene in the plain C host of the tests, a separate process (target >= 100x).
 
-Without --fmu the FMU is built into a temporary directory first.
+Items 0, 2 and 3 run the native FMU too (``build_fmu.py --native``: the same kernel without
+Python at run time), its runs interleaved with the Python FMU's (side by side in this process).
+Without --fmu the FMUs are built into a temporary directory first (the native one needs a C
+compiler; without one, or with --fmu, it is left out unless --native-fmu names one).
 """
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import sys
 import tempfile
@@ -146,14 +150,14 @@ def overhead(fmu_dir, md, repeats, steps):
           f"{t_fmu - bare:7.1f} us (ratio {t_fmu / bare:5.3f})")
 
 
-def startup(fmu_dir, md, repeats):
+def startup(fmu_dir, md, repeats, label="Python FMU"):
     """fmi2Instantiate + fmi2SetupExperiment + enter/exit initialisation, default parameters:
     the first instance of the process (imports the FMU's package) and later ones (median)."""
     times = []
     for i in range(repeats + 1):
         t0, c0 = time.perf_counter(), time.process_time()
-        fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(fmu_dir), modelIdentifier="RotorBlade",
-                        instanceName=f"start{i}")
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(fmu_dir),
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName=f"start{i}")
         fmu.instantiate()
         fmu.setupExperiment(startTime=0.0, stopTime=2.0)
         fmu.enterInitializationMode()
@@ -162,12 +166,12 @@ def startup(fmu_dir, md, repeats):
         fmu.terminate()
         fmu.freeInstance()
     later = times[1:]
-    print(f"0. start-up (instantiate + initialise, default parameters): first instance {times[0][0]:.3f} s wall "
+    print(f"0. start-up, {label} (instantiate + initialise, default parameters): first instance {times[0][0]:.3f} s wall "
           f"({times[0][1]:.3f} s CPU), later instances median {statistics.median(t[0] for t in later):.4f} s wall "
           f"({statistics.median(t[1] for t in later):.4f} s CPU); target <= 0.2 s")
 
 
-def c_host(fmu_dir, md, repeats):
+def c_host(fmu_dir, md, repeats, label="Python FMU"):
     """The paper scene in the plain C host of the tests (a separate process: interpreter start,
     imports, basis from the FMU's bundled cache, the run), CPU of the child process."""
     import resource
@@ -191,31 +195,38 @@ def c_host(fmu_dir, md, repeats):
         after = resource.getrusage(resource.RUSAGE_CHILDREN)
         cpus.append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
     cpu, wall = statistics.median(cpus), statistics.median(walls)
-    print(f"3. C host (tests/c_host/rotorblade_host.c), paper scene 0-{stop:g} s in steps {h:g} s, whole process: "
+    print(f"3. C host (tests/c_host/rotorblade_host.c), {label}, paper scene 0-{stop:g} s in steps {h:g} s, whole process: "
           f"{cpu:.3f} s CPU ({min(cpus):.3f}-{max(cpus):.3f}), {wall:.3f} s wall, median of {repeats}: "
           f"{stop / cpu:.1f}x real time (CPU)  (target >= 100x)")
 
 
-def scene(fmu_path, md, repeats=3):
+def scene(fmus, md, repeats=3):
+    """fmus: [(label, path)]; the runs of the FMUs interleaved, repeat by repeat."""
     de = md.defaultExperiment
     stop = float(de.stopTime)
     print(f"2. paper scene: fmpy.simulate_fmu(FMU) at default settings "
           f"(0-{stop:g} s, output interval = stepSize {float(de.stepSize):g} s, default parameters), "
           f"median of {repeats}")
-    walls, cpus = [], []
+    walls = {label: [] for label, _ in fmus}
+    cpus = {label: [] for label, _ in fmus}
+    results = {}
     for _ in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
-        res = simulate_fmu(str(fmu_path))
-        walls.append(time.perf_counter() - t0)
-        cpus.append(time.process_time() - c0)
-    wall, cpu = statistics.median(walls), statistics.median(cpus)
-    ok = all(np.all(np.isfinite(res[n])) for n in res.dtype.names)
+        for label, fmu_path in fmus:
+            t0, c0 = time.perf_counter(), time.process_time()
+            results[label] = simulate_fmu(str(fmu_path))
+            walls[label].append(time.perf_counter() - t0)
+            cpus[label].append(time.process_time() - c0)
     ref = np.load(ROOT / "benchmarks" / "data" / "paper_fe_reference.npz")
     y_ref = ref["tip_height"][:, 0]
-    tip_err = np.max(np.abs(np.interp(ref["time"], res["time"], res["tip_height"]) - y_ref)) / np.max(np.abs(y_ref))
-    print(f"   fmpy simulate: {cpu:7.3f} s CPU ({min(cpus):.3f}-{max(cpus):.3f}), {wall:7.3f} s wall; "
-          f"{stop / cpu:6.1f}x real time (CPU; target >= 25x: {'met' if stop / cpu >= 25 else 'NOT met'}); "
-          f"{len(res) - 1} steps, finite: {ok}; tip-height error {100 * tip_err:.3f} % of its peak (target <= 1 %)")
+    for label, _ in fmus:
+        res = results[label]
+        wall, cpu = statistics.median(walls[label]), statistics.median(cpus[label])
+        ok = all(np.all(np.isfinite(res[n])) for n in res.dtype.names)
+        tip_err = np.max(np.abs(np.interp(ref["time"], res["time"], res["tip_height"]) - y_ref)) / np.max(np.abs(y_ref))
+        print(f"   fmpy simulate, {label}: {cpu:7.3f} s CPU ({min(cpus[label]):.3f}-{max(cpus[label]):.3f}), "
+              f"{wall:7.3f} s wall; {stop / cpu:6.1f}x real time (CPU; target >= 25x: "
+              f"{'met' if stop / cpu >= 25 else 'NOT met'}); {len(res) - 1} steps, finite: {ok}; "
+              f"tip-height error {100 * tip_err:.3f} % of its peak (target <= 1 %)")
     h = float(de.stepSize)
     while stop / h > 1000:     # fmpy's output interval (= its communication step)
         h *= 2
@@ -237,24 +248,42 @@ def main(argv=None):
     ap.add_argument("--fmu", help="a built RotorBlade.fmu (default: build one into a temporary directory)")
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--native-fmu", help="a built RotorBladeNative.fmu (default: build one unless --fmu is given)")
     ap.add_argument("--skip-scene", action="store_true", help="only the overhead measurement")
     args = ap.parse_args(argv)
+    import shutil
     with tempfile.TemporaryDirectory(prefix="bench_fmu_") as d:
+        import build_fmu
         if args.fmu:
             fmu_path = Path(args.fmu).resolve()
         else:
-            import build_fmu
             fmu_path = build_fmu.build(out=Path(d) / "RotorBlade.fmu", check=False, quiet=True)
+        if args.native_fmu:
+            native_path = Path(args.native_fmu).resolve()
+        elif not args.fmu and shutil.which(os.environ.get("CC") or "cc"):
+            native_path = build_fmu.build_native(out=Path(d) / "RotorBladeNative.fmu", check=False, quiet=True)
+        else:
+            native_path = None
         fmu_dir = Path(d) / "unzipped"
         with zipfile.ZipFile(fmu_path) as z:
             z.extractall(fmu_dir)
         md = read_model_description(str(fmu_path))
         print(f"FMU: {fmu_path}  (Python {sys.version.split()[0]}, numpy {np.__version__})")
+        if native_path is not None:
+            native_dir = Path(d) / "native"
+            with zipfile.ZipFile(native_path) as z:
+                z.extractall(native_dir)
+            md_native = read_model_description(str(native_path))
+            print(f"native FMU: {native_path}")
         startup(fmu_dir, md, args.repeats)
+        if native_path is not None:
+            startup(native_dir, md_native, args.repeats, "native FMU")
         overhead(fmu_dir, md, args.repeats, args.steps)
         if not args.skip_scene:
-            scene(fmu_path, md)
+            scene([("Python FMU", fmu_path)] + ([("native FMU", native_path)] if native_path else []), md)
             c_host(fmu_dir, md, 3)
+            if native_path is not None:
+                c_host(native_dir, md_native, 5, "native FMU")
     return 0
 
 
