@@ -111,6 +111,7 @@ def main(argv=None):
 
 def through_fmu(ref, repeats, max_step=None):
     """The spin-up through the FMU at its defaults: Kane's schedule as an fmpy input table."""
+    import shutil
     import tempfile
 
     from fmpy import simulate_fmu
@@ -122,6 +123,12 @@ def through_fmu(ref, repeats, max_step=None):
     with tempfile.TemporaryDirectory() as tmp:
         fmu = str(build_fmu.build(blades=1, out=os.path.join(tmp, "RotorBlade1.fmu"), check=False, quiet=True))
         p = kane_parameters("modal")
+        # the native FMU has its parameters baked in: Kane's (and the max_step asked for)
+        native = None
+        if shutil.which(os.environ.get("CC") or "cc"):
+            pn = p if max_step is None else p.replace(max_step=max_step)
+            native = str(build_fmu.build_native(out=os.path.join(tmp, "RotorBladeNative1.fmu"), check=False,
+                                                quiet=True, params=pn))
         defaults = {d["name"]: d["default"] for d in type(p).describe()}
         start = {k: v for k, v in p.as_dict().items() if k != "n_blades" and v != defaults[k]}
         if max_step is not None:
@@ -144,6 +151,10 @@ def through_fmu(ref, repeats, max_step=None):
 
         def fmpy_ahead():
             return fmpy_table(table_ahead)
+
+        def native_ahead():
+            return simulate_fmu(native, stop_time=KANE["t_end"], step_size=0.01, output_interval=0.01,
+                                input=table_ahead, output=["tip_defl_z"])
 
         def fmpy_derivatives():
             return fmpy_table(table9, set_input_derivatives=True)
@@ -178,6 +189,8 @@ def through_fmu(ref, repeats, max_step=None):
                 ("fmpy simulate_fmu, set_input_derivatives", fmpy_derivatives),
                 ("rotor-fmu run (input derivatives)", with_derivatives),
                 ("fmpy simulate_fmu, table held, trivial FMU step", trivial_table))
+        if native is not None:
+            jobs = jobs[:2] + (("fmpy simulate_fmu, native FMU, table one step ahead", native_ahead),) + jobs[2:]
         cpus = {label: [] for label, _ in jobs}
         results = {}
         print(f"through the 1-blade FMU, max_step {'the default' if max_step is None else max_step}, "
