@@ -44,6 +44,57 @@ typedef double v4du __attribute__((vector_size(32), aligned(8)));
 static inline __attribute__((always_inline)) v4d load4(const double *p) { return *(const v4du *)p; }
 static inline __attribute__((always_inline)) void store4(double *p, v4d x) { *(v4du *)p = x; }
 
+/* A sum over coordinates j, ox[k] = sum_j x_j A[j stride + k], split into blocks of k (16 entries,
+ * then 4, then single ones); per block the coordinates whose slab has a nonzero entry there, in
+ * increasing order (all of them for a dense basis: the same sums in the same order).  Skipping a
+ * slab that is zero on the block leaves every sum unchanged. */
+typedef struct {
+    int nblk, n, dense;               /* dense: every block has every coordinate (a modal basis) */
+    int32_t *start, *len, *off, *j;   /* block b: entries [start, start + len), coordinates j[off[b] .. off[b + 1]) */
+} sparse_plan;
+
+static void plan_free(sparse_plan *pl)
+{
+    if (!pl) return;
+    free(pl->start); free(pl->len); free(pl->off); free(pl->j);
+    free(pl);
+}
+
+/* nz(ctx, j, k): whether the sum's term j is structurally nonzero at entry k */
+static sparse_plan *plan_new(int n, size_t len, int maxw, int (*nz)(const void *, int, size_t), const void *ctx)
+{
+    sparse_plan *pl = calloc(1, sizeof *pl);
+    if (!pl) return NULL;
+    size_t nblk = 0;
+    for (size_t k = 0; k < len; nblk++)
+        k += maxw >= 16 && k + 16 <= len ? 16 : maxw >= 4 && k + 4 <= len ? 4 : 1;
+    pl->start = malloc(sizeof(int32_t) * (nblk + 1));
+    pl->len = malloc(sizeof(int32_t) * (nblk + 1));
+    pl->off = malloc(sizeof(int32_t) * (nblk + 1));
+    pl->j = malloc(sizeof(int32_t) * (nblk * (size_t)n + 1));
+    if (!pl->start || !pl->len || !pl->off || !pl->j) { plan_free(pl); return NULL; }
+    size_t k0 = 0, used = 0;
+    int b = 0;
+    while (k0 < len) {
+        int w = maxw >= 16 && k0 + 16 <= len ? 16 : maxw >= 4 && k0 + 4 <= len ? 4 : 1;
+        pl->start[b] = (int32_t)k0;
+        pl->len[b] = w;
+        pl->off[b] = (int32_t)used;
+        for (int j = 0; j < n; j++) {
+            int any = 0;
+            for (int k = 0; k < w && !any; k++) any = nz(ctx, j, k0 + k);
+            if (any) pl->j[used++] = j;
+        }
+        k0 += w;
+        b++;
+    }
+    pl->off[b] = (int32_t)used;
+    pl->nblk = b;
+    pl->n = n;
+    pl->dense = used == (size_t)b * n;
+    return pl;
+}
+
 struct rk_model {
     rk_spec s;                 /* pointers into own copies */
     int nh, nblade, nc, nq, nh1;
@@ -69,6 +120,12 @@ struct rk_model {
     int want_L;                                     /* fill L (g 3 nc) as well: rk_outputs needs it */
     double *Lhb, *Xb, *acsb;                        /* per-blade slots of Lh, X and a_c (quasi-steady) */
     double *mS1, *mS2, msum;                        /* (n) sum_g m_g S_y, S_z; sum_g m_g (elastic hub) */
+    /* the structural zeros of the basis (sparse for finite-element blades, none for modal ones):
+     * which coordinates enter each block of the sums, and each coordinate's range of points */
+    sparse_plan *plan_H, *plan_R[3], *plan_pts;     /* H eta (n g), R_a eta (g), the point sums (g) */
+    int32_t *xlo, *xhi;                             /* X_i nonzero on [xlo, xhi) */
+    int32_t *ylo, *yhi;                             /* X_i, S_y,i or S_z,i nonzero on [ylo, yhi) */
+    int32_t *rlo, *rhi;                             /* R_i (any axis) nonzero on [rlo, rhi) */
     /* quasi-steady aerodynamics and the elastic hub (see the section of that name) */
     int nhub, ncb, npow;       /* hub translations (0, 2); beta + own columns of a block; power entries */
     int pre_kin;               /* blade_one: the kinematics are in the blade's slot already */
@@ -119,8 +176,94 @@ static const double *dup(rk_model *m, const double *src, size_t n, int *ok)
 void rk_free(rk_model *m)
 {
     if (!m) return;
+    plan_free(m->plan_H);
+    plan_free(m->plan_pts);
+    for (int a = 0; a < 3; a++) plan_free(m->plan_R[a]);
+    free(m->xlo);
     for (int i = 0; i < m->nblocks; i++) free(m->blocks[i]);
     free(m);
+}
+
+/* ------------------------------------------------------------------ the basis' structural zeros */
+typedef struct { const rk_model *m; int a; } nz_ctx;
+
+static int nz_H(const void *c, int j, size_t k)
+{
+    const rk_model *m = ((const nz_ctx *)c)->m;
+    return m->HJ[(size_t)j * m->s.n * m->s.g + k] != 0.0;
+}
+
+static int nz_R(const void *c, int j, size_t k)
+{
+    const nz_ctx *x = c;
+    return x->m->RT[((size_t)x->a * x->m->s.n + j) * x->m->s.g + k] != 0.0;
+}
+
+/* row j of H_g (the foreshortening of coordinate j at point g) has a nonzero entry */
+static int h_row(const rk_model *m, int j, size_t gi)
+{
+    size_t n = m->s.n, g = m->s.g;
+    for (size_t i = 0; i < n; i++) if (m->HJ[(i * n + j) * g + gi] != 0.0) return 1;
+    return 0;
+}
+
+/* coordinate j enters the point sums of point gi: S_j (any axis) or row j of H_g */
+static int nz_pts(const void *c, int j, size_t gi)
+{
+    const rk_model *m = ((const nz_ctx *)c)->m;
+    size_t n = m->s.n, g = m->s.g;
+    for (int a = 0; a < 3; a++) if (m->ST[((size_t)a * n + j) * g + gi] != 0.0) return 1;
+    return h_row(m, j, gi);
+}
+
+/* [lo, hi) covering the points where f(j, gi) holds (lo = hi = 0 if none) */
+static void point_range(const rk_model *m, int j, int (*f)(const rk_model *, int, size_t), int32_t *lo, int32_t *hi)
+{
+    int g = m->s.g, first = -1, last = -1;
+    for (int gi = 0; gi < g; gi++)
+        if (f(m, j, (size_t)gi)) { if (first < 0) first = gi; last = gi; }
+    *lo = first < 0 ? 0 : first;
+    *hi = first < 0 ? 0 : last + 1;
+}
+
+static int nz_X(const rk_model *m, int j, size_t gi)
+{
+    return m->ST[(size_t)j * m->s.g + gi] != 0.0 || h_row(m, j, gi);
+}
+
+static int nz_Y(const rk_model *m, int j, size_t gi)
+{
+    size_t n = m->s.n, g = m->s.g;
+    return nz_X(m, j, gi) || m->ST[(n + j) * g + gi] != 0.0 || m->ST[(2 * n + j) * g + gi] != 0.0;
+}
+
+static int nz_Rany(const rk_model *m, int j, size_t gi)
+{
+    size_t n = m->s.n, g = m->s.g;
+    for (int a = 0; a < 3; a++) if (m->RT[((size_t)a * n + j) * g + gi] != 0.0) return 1;
+    return 0;
+}
+
+/* the plans and point ranges of rk_model (after ST, HJ, RT are filled); 0 if out of memory */
+static int sparsity(rk_model *m)
+{
+    int n = m->s.n, g = m->s.g;
+    nz_ctx c = {m, 0};
+    m->plan_H = plan_new(n, (size_t)n * g, 16, nz_H, &c);
+    m->plan_pts = plan_new(n, (size_t)g, 4, nz_pts, &c);
+    for (int a = 0; a < 3; a++) {
+        nz_ctx ca = {m, a};
+        m->plan_R[a] = plan_new(n, (size_t)g, 16, nz_R, &ca);
+    }
+    m->xlo = malloc(sizeof(int32_t) * (6 * (size_t)n + 1));
+    if (!m->plan_H || !m->plan_pts || !m->plan_R[0] || !m->plan_R[1] || !m->plan_R[2] || !m->xlo) return 0;
+    m->xhi = m->xlo + n; m->ylo = m->xhi + n; m->yhi = m->ylo + n; m->rlo = m->yhi + n; m->rhi = m->rlo + n;
+    for (int j = 0; j < n; j++) {
+        point_range(m, j, nz_X, m->xlo + j, m->xhi + j);
+        point_range(m, j, nz_Y, m->ylo + j, m->yhi + j);
+        point_range(m, j, nz_Rany, m->rlo + j, m->rhi + j);
+    }
+    return 1;
 }
 
 rk_model *rk_new(const rk_spec *spec)
@@ -246,6 +389,7 @@ rk_model *rk_new(const rk_spec *spec)
         }
         m->mS1[j] = y; m->mS2[j] = z;
     }
+    if (!sparsity(m)) { rk_free(m); return NULL; }
     return m;
 }
 
@@ -347,40 +491,101 @@ static void frame(const rk_model *m, double betad, double phi, double theta, dou
  *   a_c = omega'_c x s + omega x (omega x s) + 2 omega x s' - e_x eta'^T H eta' - beta'^2 r e^_x
  * The AoS copies sp, sd (g 3) are kept for the aerodynamic power and the outputs; L (g 3 nc)
  * only when want_L is set. */
-/* ox[k] = sum_j x_j A[j stride + k], oy[k] = sum_j y_j A[j stride + k] for k < len (A: n slabs of len):
- * blocks of 16 and then 4 entries summed over j in vector registers (one load of A per two
- * products; the sums run in the order of j, as the plain loop's) */
-static inline __attribute__((always_inline)) void combine2(const double *restrict A, size_t stride, int n,
-                                                           const double *x, const double *y, size_t len,
+/* one block of combine2 over the coordinates J(0) .. J(nj - 1) */
+#define COMBINE2_BLOCK(J, nj)                                                                        \
+    do {                                                                                             \
+        if (w == 16) {                                                                               \
+            v4d e0 = {0, 0, 0, 0}, e1 = e0, e2 = e0, e3 = e0, d0 = e0, d1 = e0, d2 = e0, d3 = e0;    \
+            for (int t = 0; t < (nj); t++) {                                                         \
+                int j = (J);                                                                         \
+                const double *Aj = A + (size_t)j * stride + k0;                                      \
+                v4d h0 = load4(Aj), h1 = load4(Aj + 4), h2 = load4(Aj + 8), h3 = load4(Aj + 12);     \
+                double e = x[j], d = y[j];                                                           \
+                e0 += e * h0; e1 += e * h1; e2 += e * h2; e3 += e * h3;                              \
+                d0 += d * h0; d1 += d * h1; d2 += d * h2; d3 += d * h3;                              \
+            }                                                                                        \
+            store4(ox + k0, e0); store4(ox + k0 + 4, e1); store4(ox + k0 + 8, e2); store4(ox + k0 + 12, e3); \
+            store4(oy + k0, d0); store4(oy + k0 + 4, d1); store4(oy + k0 + 8, d2); store4(oy + k0 + 12, d3); \
+        } else if (w == 4) {                                                                         \
+            v4d e0 = {0, 0, 0, 0}, d0 = e0;                                                          \
+            for (int t = 0; t < (nj); t++) {                                                         \
+                int j = (J);                                                                         \
+                v4d h0 = load4(A + (size_t)j * stride + k0);                                         \
+                e0 += x[j] * h0; d0 += y[j] * h0;                                                    \
+            }                                                                                        \
+            store4(ox + k0, e0); store4(oy + k0, d0);                                                \
+        } else {                                                                                     \
+            double se = 0.0, sd = 0.0;                                                               \
+            for (int t = 0; t < (nj); t++) {                                                         \
+                int j = (J);                                                                         \
+                double h = A[(size_t)j * stride + k0];                                               \
+                se += x[j] * h; sd += y[j] * h;                                                      \
+            }                                                                                        \
+            ox[k0] = se; oy[k0] = sd;                                                                \
+        }                                                                                            \
+    } while (0)
+
+/* ox[k] = sum_j x_j A[j stride + k], oy[k] = sum_j y_j A[j stride + k] over the plan's blocks of k
+ * (A: n slabs): per block the sums over its coordinates in vector registers (one load of A per
+ * two products, the order of j kept); a dense plan loops over j directly */
+static inline __attribute__((always_inline)) void combine2(const double *restrict A, size_t stride,
+                                                           const sparse_plan *pl, const double *x, const double *y,
                                                            double *restrict ox, double *restrict oy)
 {
-    size_t k0 = 0;
-    for (; k0 + 16 <= len; k0 += 16) {
-        v4d e0 = {0, 0, 0, 0}, e1 = e0, e2 = e0, e3 = e0, d0 = e0, d1 = e0, d2 = e0, d3 = e0;
-        for (int j = 0; j < n; j++) {
-            const double *Aj = A + (size_t)j * stride + k0;
-            v4d h0 = load4(Aj), h1 = load4(Aj + 4), h2 = load4(Aj + 8), h3 = load4(Aj + 12);
-            double e = x[j], d = y[j];
-            e0 += e * h0; e1 += e * h1; e2 += e * h2; e3 += e * h3;
-            d0 += d * h0; d1 += d * h1; d2 += d * h2; d3 += d * h3;
+    for (int b = 0; b < pl->nblk; b++) {
+        size_t k0 = (size_t)pl->start[b];
+        int w = pl->len[b];
+        if (pl->dense) {
+            COMBINE2_BLOCK(t, pl->n);
+        } else {
+            const int32_t *jl = pl->j + pl->off[b];
+            COMBINE2_BLOCK(jl[t], pl->off[b + 1] - pl->off[b]);
         }
-        store4(ox + k0, e0); store4(ox + k0 + 4, e1); store4(ox + k0 + 8, e2); store4(ox + k0 + 12, e3);
-        store4(oy + k0, d0); store4(oy + k0 + 4, d1); store4(oy + k0 + 8, d2); store4(oy + k0 + 12, d3);
-    }
-    for (; k0 + 4 <= len; k0 += 4) {
-        v4d e0 = {0, 0, 0, 0}, d0 = e0;
-        for (int j = 0; j < n; j++) {
-            v4d h0 = load4(A + (size_t)j * stride + k0);
-            e0 += x[j] * h0; d0 += y[j] * h0;
-        }
-        store4(ox + k0, e0); store4(oy + k0, d0);
-    }
-    for (; k0 < len; k0++) {
-        double se = 0.0, sd = 0.0;
-        for (int j = 0; j < n; j++) { double h = A[(size_t)j * stride + k0]; se += x[j] * h; sd += y[j] * h; }
-        ox[k0] = se; oy[k0] = sd;
     }
 }
+
+/* point_kinematics' sums at the points gi0 .. gi0 + w - 1 (w = 4 or 1) over the coordinates
+ * J(0) .. J(nj - 1) */
+#define POINT_BLOCK(J, nj)                                                                           \
+    do {                                                                                             \
+        if (w == 4) {                                                                                \
+            v4d a0 = load4(p->x + gi0), z = {0, 0, 0, 0}, a1 = z, a2 = z, b0 = z, b1 = z, b2 = z, c = z; \
+            for (int t = 0; t < (nj); t++) {                                                         \
+                int j = (J);                                                                         \
+                const double *S0 = m->ST + (size_t)j * g + gi0, *S1 = S0 + gn, *S2 = S1 + gn;        \
+                v4d he = load4(HE + (size_t)j * g + gi0), hd = load4(HD + (size_t)j * g + gi0);      \
+                v4d x0 = load4(S0), x1 = load4(S1), x2 = load4(S2);                                  \
+                double e = eta[j], ed = etad[j];                                                     \
+                a0 += e * (x0 - 0.5 * he);                                                           \
+                a1 += e * x1;                                                                        \
+                a2 += e * x2;                                                                        \
+                b0 += ed * (x0 - he);                                                                \
+                b1 += ed * x1;                                                                       \
+                b2 += ed * x2;                                                                       \
+                c += ed * hd;                                                                        \
+                store4(X + (size_t)j * g + gi0, x0 - he);                                            \
+            }                                                                                        \
+            store4(s0 + gi0, a0); store4(s1 + gi0, a1); store4(s2 + gi0, a2);                        \
+            store4(d0 + gi0, b0); store4(d1 + gi0, b1); store4(d2 + gi0, b2); store4(hdd + gi0, c);  \
+        } else {                                                                                     \
+            int gi = gi0;                                                                            \
+            double a0 = p->x[gi], a1 = 0.0, a2 = 0.0, b0 = 0.0, b1 = 0.0, b2 = 0.0, c = 0.0;         \
+            for (int t = 0; t < (nj); t++) {                                                         \
+                int j = (J);                                                                         \
+                const double *S0 = m->ST + (size_t)j * g, *S1 = S0 + gn, *S2 = S1 + gn;              \
+                double he = HE[(size_t)j * g + gi], e = eta[j], ed = etad[j];                        \
+                a0 += e * (S0[gi] - 0.5 * he);                                                       \
+                a1 += e * S1[gi];                                                                    \
+                a2 += e * S2[gi];                                                                    \
+                b0 += ed * (S0[gi] - he);                                                            \
+                b1 += ed * S1[gi];                                                                   \
+                b2 += ed * S2[gi];                                                                   \
+                c += ed * HD[(size_t)j * g + gi];                                                    \
+                X[(size_t)j * g + gi] = S0[gi] - he;                                                 \
+            }                                                                                        \
+            s0[gi] = a0; s1[gi] = a1; s2[gi] = a2; d0[gi] = b0; d1[gi] = b1; d2[gi] = b2; hdd[gi] = c; \
+        }                                                                                            \
+    } while (0)
 
 RK_HOT static void point_kinematics(rk_model *m, const double *kn, double betad, const double *eta, const double *etad)
 {
@@ -390,47 +595,23 @@ RK_HOT static void point_kinematics(rk_model *m, const double *kn, double betad,
     double r = p->hub_radius;
     const double *ex = kn + K_EX, *ez = kn + K_EZ, *om = kn + K_OM, *omd = kn + K_OMD;
     double *restrict HE = m->HEs, *restrict HD = m->HDs;
-    combine2(m->HJ, gn, n, eta, etad, gn, HE, HD);
+    combine2(m->HJ, gn, m->plan_H, eta, etad, HE, HD);
     double *restrict s0 = m->s3, *restrict s1 = s0 + g, *restrict s2 = s1 + g;
     double *restrict d0 = m->sd3, *restrict d1 = d0 + g, *restrict d2 = d1 + g, *restrict hdd = m->hdd;
     double *restrict X = m->X;
     /* s = x + S eta - 1/2 eta^T H eta, s' = (S - H eta) eta', eta'^T H eta' and X = S_x - H eta: four
-     * points at a time with the seven sums over j in vector registers (the order of j kept) */
-    int gi0 = 0;
-    for (; gi0 + 4 <= g; gi0 += 4) {
-        v4d a0 = load4(p->x + gi0), z = {0, 0, 0, 0}, a1 = z, a2 = z, b0 = z, b1 = z, b2 = z, c = z;
-        for (int j = 0; j < n; j++) {
-            const double *S0 = m->ST + (size_t)j * g + gi0, *S1 = S0 + gn, *S2 = S1 + gn;
-            v4d he = load4(HE + (size_t)j * g + gi0), hd = load4(HD + (size_t)j * g + gi0);
-            v4d x0 = load4(S0), x1 = load4(S1), x2 = load4(S2);
-            double e = eta[j], ed = etad[j];
-            a0 += e * (x0 - 0.5 * he);
-            a1 += e * x1;
-            a2 += e * x2;
-            b0 += ed * (x0 - he);
-            b1 += ed * x1;
-            b2 += ed * x2;
-            c += ed * hd;
-            store4(X + (size_t)j * g + gi0, x0 - he);
+     * points at a time with the seven sums over the coordinates in vector registers (the order of
+     * j kept), over the coordinates that enter those points (plan_pts; X is zero elsewhere, as
+     * the buffers were allocated, and stays so) */
+    const sparse_plan *pl = m->plan_pts;
+    for (int blk = 0; blk < pl->nblk; blk++) {
+        int gi0 = pl->start[blk], w = pl->len[blk];
+        if (pl->dense) {
+            POINT_BLOCK(t, n);
+        } else {
+            const int32_t *jl = pl->j + pl->off[blk];
+            POINT_BLOCK(jl[t], pl->off[blk + 1] - pl->off[blk]);
         }
-        store4(s0 + gi0, a0); store4(s1 + gi0, a1); store4(s2 + gi0, a2);
-        store4(d0 + gi0, b0); store4(d1 + gi0, b1); store4(d2 + gi0, b2); store4(hdd + gi0, c);
-    }
-    for (int gi = gi0; gi < g; gi++) {
-        double a0 = p->x[gi], a1 = 0.0, a2 = 0.0, b0 = 0.0, b1 = 0.0, b2 = 0.0, c = 0.0;
-        for (int j = 0; j < n; j++) {
-            const double *S0 = m->ST + (size_t)j * g, *S1 = S0 + gn, *S2 = S1 + gn;
-            double he = HE[(size_t)j * g + gi], e = eta[j], ed = etad[j];
-            a0 += e * (S0[gi] - 0.5 * he);
-            a1 += e * S1[gi];
-            a2 += e * S2[gi];
-            b0 += ed * (S0[gi] - he);
-            b1 += ed * S1[gi];
-            b2 += ed * S2[gi];
-            c += ed * HD[(size_t)j * g + gi];
-            X[(size_t)j * g + gi] = S0[gi] - he;
-        }
-        s0[gi] = a0; s1[gi] = a1; s2[gi] = a2; d0[gi] = b0; d1[gi] = b1; d2[gi] = b2; hdd[gi] = c;
     }
     for (int c = 0; c < nh1; c++) {
         const double *k = kn + 3 * m->lrows[c];
@@ -572,7 +753,7 @@ RK_HOT static void rotary(rk_model *m, int b, const double *kn, double betad, co
     size_t gs = (size_t)g;
     double *restrict th = m->th3, *restrict thd = m->thd3;
     for (int a = 0; a < 3; a++)
-        combine2(m->RT + (size_t)a * n * gs, gs, n, eta, etad, gs, th + a * gs, thd + a * gs);
+        combine2(m->RT + (size_t)a * n * gs, gs, m->plan_R[a], eta, etad, th + a * gs, thd + a * gs);
     {
         /* M2 = sum_g w theta theta^T, M2d0 = sum_g w theta' theta^T */
         double *restrict wt = m->wth;
@@ -627,7 +808,8 @@ RK_HOT static void rotary(rk_model *m, int b, const double *kn, double betad, co
     }
     for (int j = 0; j < n; j++) {
         const double *R0 = m->RT + (size_t)j * gs, *R1 = R0 + (size_t)n * gs, *R2 = R1 + (size_t)n * gs;
-        Q[nh1 + j] += dot3n(R0, th, R1, th + gs, R2, th + 2 * gs, g);
+        int sparse = !m->plan_pts->dense, lo = sparse ? m->rlo[j] : 0, len = sparse ? m->rhi[j] - lo : g;
+        Q[nh1 + j] += dot3n(R0 + lo, th + lo, R1 + lo, th + gs + lo, R2 + lo, th + 2 * gs + lo, len);
     }
     double GA[3][3];
     for (int c = 0; c < nh1; c++) matvec3(A, Gh[c], GA[c]);   /* A symmetric? use A^T G: (G A G^T)_ij = G_i . A G_j */
@@ -1019,6 +1201,81 @@ static void solve_elastic_hub(rk_model *m, const double *u, const double *q, con
 }
 
 /* one blade: M (nc nc), Q (nc), aero power; kinematics left in the workspace */
+/* M = sum_g m_g L^T L (upper triangle), Q = sum_g L^T F of blade_one; sparse: the elastic
+ * columns' sums run over the points where those columns are nonzero (a finite-element basis).
+ * Called with a constant sparse, so the dense (modal) version keeps its fixed-length loops. */
+static inline __attribute__((always_inline)) void mass_sums(rk_model *m, const double *kn, double *M, double *Q,
+                                                            const int sparse)
+{
+    const rk_spec *p = &m->s;
+    int g = p->g, n = p->n, nc = m->nc, nh1 = m->nh1;
+    size_t gs = (size_t)g, gn = gs * n;
+    const double *F0 = m->F3, *F1 = F0 + g, *F2 = F1 + g, *mass = p->mass;
+    int ncb = m->ncb, nhub = m->nhub;
+    const double *Eh[2] = {kn + K_HX, kn + K_HZ};
+    for (int c = 0; c < nh1; c++)
+        for (int a = 0; a < 3; a++) {
+            const double *restrict l = m->Lh + ((size_t)c * 3 + a) * gs;
+            double *restrict ml = m->mLh + ((size_t)c * 3 + a) * gs;
+#pragma omp simd
+            for (int gi = 0; gi < g; gi++) ml[gi] = mass[gi] * l[gi];
+        }
+    for (int j = 0; j < n; j++) {
+        const double *restrict x = m->X + j * gs;
+        double *restrict mx = m->mX + j * gs;
+#pragma omp simd
+        for (int gi = 0; gi < g; gi++) mx[gi] = mass[gi] * x[gi];
+    }
+    const int32_t *ylo = m->ylo, *yhi = m->yhi, *xlo = m->xlo, *xhi = m->xhi;
+    double Fsum[3] = {0, 0, 0};
+    if (nhub)
+        for (int gi = 0; gi < g; gi++) { Fsum[0] += F0[gi]; Fsum[1] += F1[gi]; Fsum[2] += F2[gi]; }
+    for (int c = 0; c < nh1; c++) {
+        const double *L0 = m->Lh + (size_t)c * 3 * gs, *mL0 = m->mLh + (size_t)c * 3 * gs;
+        Q[c] = dot3n(L0, F0, L0 + gs, F1, L0 + 2 * gs, F2, g);
+        for (int d = c; d < nh1; d++) {
+            const double *Ld = m->Lh + (size_t)d * 3 * gs;
+            M[c * nc + d] = dot3n(mL0, Ld, mL0 + gs, Ld + gs, mL0 + 2 * gs, Ld + 2 * gs, g);
+        }
+        for (int j = 0; j < n; j++) {        /* over the points where X_j, S_y,j or S_z,j is nonzero */
+            const double *S1 = m->ST + gn + j * gs, *S2 = S1 + gn, *Xj = m->X + j * gs;
+            int lo = sparse ? ylo[j] : 0, len = sparse ? yhi[j] - lo : g;
+            M[c * nc + nh1 + j] = dot3n(mL0 + lo, Xj + lo, mL0 + gs + lo, S1 + lo, mL0 + 2 * gs + lo, S2 + lo, len);
+        }
+        if (nhub) {
+            double ms[3];
+            for (int a = 0; a < 3; a++) {
+                double x = 0.0;
+                for (int gi = 0; gi < g; gi++) x += mL0[a * gs + gi];
+                ms[a] = x;
+            }
+            for (int h = 0; h < nhub; h++) M[c * nc + ncb + h] = dot3(ms, Eh[h]);
+        }
+    }
+    for (int i = 0; i < n; i++) {
+        const double *S1 = m->ST + gn + i * gs, *S2 = S1 + gn, *xi = m->X + i * gs;
+        int lo = sparse ? ylo[i] : 0, len = sparse ? yhi[i] - lo : g;
+        Q[nh1 + i] = dot3n(xi + lo, F0 + lo, S1 + lo, F1 + lo, S2 + lo, F2 + lo, len);
+        const double *mxi = m->mX + i * gs;
+        for (int j = i; j < n; j++) {          /* over the points where X_i and X_j are nonzero */
+            int l0 = !sparse ? 0 : xlo[i] > xlo[j] ? xlo[i] : xlo[j];
+            int l1 = !sparse ? g : xhi[i] < xhi[j] ? xhi[i] : xhi[j];
+            M[(nh1 + i) * nc + nh1 + j] = (l1 > l0 ? dotn(mxi + l0, m->X + j * gs + l0, l1 - l0) : 0.0)
+                                          + m->Cyz[i * n + j];
+        }
+        if (nhub) {
+            double mx = 0.0;
+            for (int gi = 0; gi < g; gi++) mx += mxi[gi];
+            for (int h = 0; h < nhub; h++)
+                M[(nh1 + i) * nc + ncb + h] = mx * Eh[h][0] + m->mS1[i] * Eh[h][1] + m->mS2[i] * Eh[h][2];
+        }
+    }
+    for (int h = 0; h < nhub; h++) {
+        Q[ncb + h] = dot3(Eh[h], Fsum);
+        for (int k = h; k < nhub; k++) M[(ncb + h) * nc + ncb + k] = m->msum * dot3(Eh[h], Eh[k]);
+    }
+}
+
 RK_HOT RK_NOINLINE static void blade_one(rk_model *m, int b, const double *u, const double *q, const double *v,
                       double *M, double *Q, double *aero_power, int inertial_only)
 {
@@ -1069,66 +1326,8 @@ RK_HOT RK_NOINLINE static void blade_one(rk_model *m, int b, const double *u, co
      * products over the g points; the y, z rows of the elastic columns are the constant S,
      * whose elastic-elastic block is Cyz.  The elastic hub's columns are the inertial x, z
      * axes, the same at every point: their entries are sums over the points. */
-    {
-        size_t gs = (size_t)g, gn = gs * n;
-        const double *F0 = m->F3, *F1 = F0 + g, *F2 = F1 + g, *mass = p->mass;
-        int ncb = m->ncb, nhub = m->nhub;
-        const double *Eh[2] = {kn + K_HX, kn + K_HZ};
-        for (int c = 0; c < nh1; c++)
-            for (int a = 0; a < 3; a++) {
-                const double *restrict l = m->Lh + ((size_t)c * 3 + a) * gs;
-                double *restrict ml = m->mLh + ((size_t)c * 3 + a) * gs;
-#pragma omp simd
-                for (int gi = 0; gi < g; gi++) ml[gi] = mass[gi] * l[gi];
-            }
-        for (int j = 0; j < n; j++) {
-            const double *restrict x = m->X + j * gs;
-            double *restrict mx = m->mX + j * gs;
-#pragma omp simd
-            for (int gi = 0; gi < g; gi++) mx[gi] = mass[gi] * x[gi];
-        }
-        double Fsum[3] = {0, 0, 0};
-        if (nhub)
-            for (int gi = 0; gi < g; gi++) { Fsum[0] += F0[gi]; Fsum[1] += F1[gi]; Fsum[2] += F2[gi]; }
-        for (int c = 0; c < nh1; c++) {
-            const double *L0 = m->Lh + (size_t)c * 3 * gs, *mL0 = m->mLh + (size_t)c * 3 * gs;
-            Q[c] = dot3n(L0, F0, L0 + gs, F1, L0 + 2 * gs, F2, g);
-            for (int d = c; d < nh1; d++) {
-                const double *Ld = m->Lh + (size_t)d * 3 * gs;
-                M[c * nc + d] = dot3n(mL0, Ld, mL0 + gs, Ld + gs, mL0 + 2 * gs, Ld + 2 * gs, g);
-            }
-            for (int j = 0; j < n; j++) {
-                const double *S1 = m->ST + gn + j * gs, *S2 = S1 + gn;
-                M[c * nc + nh1 + j] = dot3n(mL0, m->X + j * gs, mL0 + gs, S1, mL0 + 2 * gs, S2, g);
-            }
-            if (nhub) {
-                double ms[3];
-                for (int a = 0; a < 3; a++) {
-                    double x = 0.0;
-                    for (int gi = 0; gi < g; gi++) x += mL0[a * gs + gi];
-                    ms[a] = x;
-                }
-                for (int h = 0; h < nhub; h++) M[c * nc + ncb + h] = dot3(ms, Eh[h]);
-            }
-        }
-        for (int i = 0; i < n; i++) {
-            const double *S1 = m->ST + gn + i * gs, *S2 = S1 + gn, *xi = m->X + i * gs;
-            Q[nh1 + i] = dot3n(xi, F0, S1, F1, S2, F2, g);
-            const double *mxi = m->mX + i * gs;
-            for (int j = i; j < n; j++)
-                M[(nh1 + i) * nc + nh1 + j] = dotn(mxi, m->X + j * gs, g) + m->Cyz[i * n + j];
-            if (nhub) {
-                double mx = 0.0;
-                for (int gi = 0; gi < g; gi++) mx += mxi[gi];
-                for (int h = 0; h < nhub; h++)
-                    M[(nh1 + i) * nc + ncb + h] = mx * Eh[h][0] + m->mS1[i] * Eh[h][1] + m->mS2[i] * Eh[h][2];
-            }
-        }
-        for (int h = 0; h < nhub; h++) {
-            Q[ncb + h] = dot3(Eh[h], Fsum);
-            for (int k = h; k < nhub; k++) M[(ncb + h) * nc + ncb + k] = m->msum * dot3(Eh[h], Eh[k]);
-        }
-    }
+    if (m->plan_pts->dense) mass_sums(m, kn, M, Q, 0);
+    else mass_sums(m, kn, M, Q, 1);
     for (int i = 0; i < nc; i++)
         for (int j = i + 1; j < nc; j++) M[j * nc + i] = M[i * nc + j];
     if (p->has_rotary) rotary(m, b, kn, betad, eta, etad, M, Q);
