@@ -625,3 +625,36 @@ def test_libcosim_runs_native_fmu(native_fmu, md):
     assert m >= n - 1
     rel = np.max(np.abs(got - ref[:m]) / np.abs(ref).max(axis=0))
     assert rel < 1e-12, rel
+
+
+@pytest.mark.parametrize("proxy", [False, True], ids=["in-process", "proxyfmu"])
+def test_ecos_runs_native_fmu(native_fmu, md, tmp_path, proxy):
+    """Ecos (ecospy, C++), in its own process as well (proxyfmu), runs the paper scene to 1 s: the
+    outputs at the end equal the Simulator's to 1e-12 of their magnitude."""
+    import os
+    import stat
+    from pathlib import Path
+    try:
+        import ecospy
+    except (ImportError, OSError) as e:   # not installed, or its libtbb is missing
+        pytest.skip(f"ecospy not usable: {e}")
+    if proxy:   # the wheel installs proxyfmu without its execute bit: an executable copy on PATH
+        src = Path(ecospy.__file__).parent / "binaries" / "proxyfmu"
+        shutil.copy2(src, tmp_path / "proxyfmu")
+        (tmp_path / "proxyfmu").chmod(stat.S_IRWXU)
+        os.environ["PATH"] = f"{tmp_path}{os.pathsep}{os.environ.get('PATH', '')}"
+    names = ["omega", "phi", "tip_defl_y", "hub_torque", "energy"]
+    h, steps = float(md.defaultExperiment.stepSize), 100
+    uri = f"proxyfmu://localhost?file={native_fmu}" if proxy else str(native_fmu)
+    with ecospy.EcosSimulationStructure() as ss:
+        ss.add_model("rotor", uri)
+        with ecospy.EcosSimulation(structure=ss, step_size=h) as sim:
+            sim.init()
+            sim.step(steps)
+            got = np.array([sim.get_real(f"rotor::{name}") for name in names])
+            sim.terminate()
+    ref = _reference_outputs(names, steps, h)
+    rel = np.max(np.abs(got - ref[-1]) / np.abs(ref).max(axis=0))
+    print(f"Ecos ({'proxyfmu' if proxy else 'in-process'}), native FMU at t = {steps * h:g} s: {dict(zip(names, got))}; "
+          f"largest difference to the Simulator {rel:.2g} of the magnitude")
+    assert rel < 1e-12, rel
