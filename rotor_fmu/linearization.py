@@ -125,7 +125,9 @@ def rotor_modes(p, omega, inputs=None, equilibrium=True, oscillatory_only=True):
     ``damping_ratio`` -Re s/|s| (of the frame it is given in: a cyclic mode's fixed-frame
     frequency Omega -+ omega_r differs from its rotating one), ``eigenvalue``, ``label`` (the
     dominant harmonic and coordinate: 'collective flap', 'cyclic-1 lag regressing' (fixed-frame
-    frequency |Omega - omega_r|), 'cyclic-1 lag progressive' (Omega + omega_r), 'hub', ...) and
+    frequency |Omega - omega_r|), 'cyclic-1 lag progressive' (Omega + omega_r), 'cyclic-1 flap
+    aperiodic' (a rotating-frame root without oscillation, seen at Omega), 'cyclic-1 lag' at rest
+    (Omega = 0: no whirl direction), 'hub', ...) and
     ``content`` (the shares of the harmonics, the coordinates and the hub, by displacement).
     """
     from .rotor import Inputs, RotorModel
@@ -182,7 +184,15 @@ def rotor_modes(p, omega, inputs=None, equilibrium=True, oscillatory_only=True):
                 tip = np.abs(zb @ b.tip.T) ** 2
                 coordinate = ("axial", "flap", "lag")[int(np.argmax(tip.sum(axis=0)))] + " bending"
             label = f"{harmonic} {coordinate}"
-            if mbc and harmonic.startswith("cyclic") and s.imag > 0:
+            # a rotor at rest has no whirl direction to tell apart, and a mode that does not
+            # oscillate in the rotating frame (a real rotating root) is seen at exactly the
+            # rotor speed, its two whirls at one frequency: in both cases which eigenvector eig
+            # returns is round-off, so neither is called progressive or regressing
+            at_rest = abs(omega) <= 1e-9 * max(abs(s), 1.0)
+            aperiodic = abs(s.imag - abs(omega)) <= 1e-7 * max(abs(omega), abs(s), 1.0)
+            if mbc and harmonic.startswith("cyclic") and s.imag > 0 and not at_rest and aperiodic:
+                label += " aperiodic"
+            elif mbc and harmonic.startswith("cyclic") and s.imag > 0 and not at_rest:
                 j = harmonics.index(harmonic + "c")
                 zc, zs = vec[j * n:(j + 1) * n, i], vec[(j + 1) * n:(j + 2) * n, i]
                 # (z_c, z_s) ~ (cos wt, sin wt) is a whirl with the rotation in the fixed frame; it

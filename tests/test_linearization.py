@@ -53,3 +53,21 @@ def test_rigid_flap_modes_in_the_fixed_frame():
     assert prog["frequency"] == pytest.approx(omega * (1 + wd), rel=0.01)
     assert reg["frequency"] == pytest.approx(omega * (1 - wd), rel=0.02)
     assert 0.9 * omega < coll["frequency"] < omega and coll["decay_rate"] < reg["decay_rate"]
+
+
+def test_whirl_labels_only_where_the_whirl_is_defined():
+    """At rest the two whirls of a cyclic pair share one frequency and a real rotating-frame root
+    (an overdamped hinge mode at low speed) is seen at exactly Omega: eig's eigenvectors there are
+    round-off, so no progressive/regressing label (they were given by chance, twice the same)."""
+    from rotor_fmu.parameters import RotorParameters
+    at_rest = rotor_modes(RotorParameters(fidelity="rigid", hub_support="elastic", d_lag=0.0), 0.0)
+    cyclic = [m["label"] for m in at_rest if m["label"].startswith("cyclic")]
+    assert cyclic and set(cyclic) == {"cyclic-1 lag"}
+    slow = rotor_modes(RotorParameters(fidelity="rigid"), 5.0)
+    at_speed = [m for m in slow if m["label"].startswith("cyclic")]
+    assert all(abs(m["frequency"] - 5.0) < 1e-6 for m in at_speed)          # every rotating root is real
+    assert sorted(m["label"] for m in at_speed) == ["cyclic-1 flap aperiodic"] * 2 + ["cyclic-1 lag aperiodic"] * 2
+    # where the rotating frame oscillates, the whirls keep their names
+    fast = {m["label"] for m in rotor_modes(RotorParameters(fidelity="rigid"), 36.63)}
+    assert {"cyclic-1 flap regressing", "cyclic-1 flap progressive", "cyclic-1 lag regressing",
+            "cyclic-1 lag progressive"} <= fast
