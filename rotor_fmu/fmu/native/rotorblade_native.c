@@ -1137,11 +1137,9 @@ FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunication
         }
     }
     memcpy(inst->saved, inst->cur, inst->state_bytes);
-    int saved_pool_valid = inst->pool_valid;
     if (advance(inst, h) != 0) {
         memcpy(inst->cur, inst->saved, inst->state_bytes);
         inst->pool_valid = 0;      /* recomputed from the restored state: the same values */
-        (void)saved_pool_valid;
         inst->discarded = 1;
         log_msg(inst, fmi2Discard, CAT_DISCARD,
                 "doStep from t = %.17g s with h = %.17g s failed: %s; the state is unchanged (retry with a "
