@@ -544,8 +544,16 @@ def glibc_versions(so):
 
 
 @pytest.mark.skipif(not shutil.which("objdump"), reason="needs objdump (binutils)")
-def test_native_libraries_need_glibc_2_28_and_no_cxx_runtime(tmp_path):
-    d = unzip(built_fmu(), tmp_path / "fmu")
+@pytest.mark.parametrize("which", ["python", "native"], ids=["RotorBlade", "RotorBladeNative"])
+def test_native_libraries_need_glibc_2_28_and_no_cxx_runtime(tmp_path, which):
+    if which == "native":      # the kernel and the FMI functions in one plain C library
+        if not (os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc")):
+            pytest.skip("no C compiler")
+        import build_fmu
+        fmu = build_fmu.build_native(out=tmp_path / "RotorBladeNative.fmu", check=False, quiet=True)
+    else:
+        fmu = built_fmu()
+    d = unzip(fmu, tmp_path / "fmu")
     libs = [p for p in d.rglob("*.so*") if p.is_file()]
     assert libs
     for so in libs:
