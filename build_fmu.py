@@ -387,19 +387,25 @@ NATIVE_LOG_CATEGORIES = (
 )
 NATIVE_CAPABILITIES = dict(CAPABILITIES, canInterpolateInputs="false")
 NATIVE_DESCRIPTION = ("Helicopter rotor on a shaft with flexible blades, the compiled kernel without Python: "
-                      "the model (structure, fidelity, basis, blade count, every parameter) is baked at build time "
-                      "into resources/model.bin; inputs shaft torque/speed and blade loads")
+                      "the model (structure, fidelity, basis, blade count, every other parameter) is baked at build "
+                      "time into resources/model.bin; the integrator's rtol, atol, max_step and rho_inf are "
+                      "parameters; inputs shaft torque/speed and blade loads")
 
 
 def native_table(params) -> list:
-    """The Python FMU's variables with the same names and value references; its parameters become
-    constants (causality local, variability constant) holding the values baked into the FMU."""
+    """The Python FMU's variables with the same names and value references.  The integrator's
+    settings (bake.TUNABLE: rtol, atol, max_step, rho_inf) stay parameters (causality parameter,
+    variability fixed) with the baked values as start; every other parameter becomes a constant
+    (causality local, variability constant) holding the value baked into the FMU."""
     from rotor_fmu.fmu import rotorblade_slave as slave
+    from rotor_fmu.fmu.native.bake import TUNABLE
     table = slave.variable_table(params.n_blades)
     for v in table:
         if v.causality == slave.PARAMETER:
             x = getattr(params, v.field)
             v.start = float(x) if v.type == "Real" else int(x) if v.type == "Integer" else x
+            if v.field in TUNABLE:
+                continue
             v.causality, v.variability = slave.CONSTANT, "constant"
             v.description += " (baked into the native FMU at build time)"
     return table
@@ -435,13 +441,30 @@ def native_config_header(guid: str, n_blades: int, table: list) -> str:
     """rotorblade_native_config.h: GUID, variable table and output map of this build."""
     from rotor_fmu.fmu import rotorblade_slave as slave
     types = dict(Real="VAR_REAL", Integer="VAR_INTEGER", Boolean="VAR_BOOLEAN", String="VAR_STRING")
-    kinds = {slave.INPUT: "KIND_INPUT", slave.OUTPUT: "KIND_OUTPUT", slave.CONSTANT: "KIND_CONSTANT"}
-    rows = []
-    for v in table:
+    from rotor_fmu.fmu.native.bake import TUNABLE
+    from rotor_fmu.parameters import RotorParameters
+    kinds = {slave.INPUT: "KIND_INPUT", slave.OUTPUT: "KIND_OUTPUT", slave.CONSTANT: "KIND_CONSTANT",
+             slave.PARAMETER: "KIND_PARAMETER"}
+    meta = {m["name"]: m for m in RotorParameters.describe()}
+    rows, setting_vr = [], {}
+    for vr, v in enumerate(table):
         real = repr(float(v.start)) if v.type == "Real" and v.start is not None else "0.0"
         integer = int(v.start) if v.type in ("Integer", "Boolean") else 0
         string = c_string(str(v.start)) if v.type == "String" else "NULL"
-        rows.append(f"    {{{types[v.type]}, {kinds[v.causality]}, {real}, {integer}, {string}, {c_string(v.name)}}},")
+        tail = "-1, 0.0, 0.0, 0, 0, NULL"
+        if v.causality == slave.PARAMETER:
+            # the range of RotorParameters.validate (not the FMI min/max, whose open ends are moved
+            # inside) and its text as ParameterError gives it
+            if v.field not in TUNABLE or v.type != "Real":
+                raise RuntimeError(f"the native FMU cannot set parameter {v.name!r} at run time")
+            m = meta[v.field]
+            setting_vr[v.field] = vr
+            tail = (f"{TUNABLE.index(v.field)}, {float(m['low'])!r}, {float(m['high'])!r}, {int(bool(m['low_open']))}, "
+                    f"{int(bool(m['high_open']))}, {c_string(RotorParameters._range_text(m))}")
+        rows.append(f"    {{{types[v.type]}, {kinds[v.causality]}, {real}, {integer}, {string}, {c_string(v.name)}, "
+                    f"{tail}}},")
+    if sorted(setting_vr) != sorted(TUNABLE):
+        raise RuntimeError(f"the variable table's parameters {sorted(setting_vr)} are not {sorted(TUNABLE)}")
     inputs = [i for i, v in enumerate(table) if v.causality == slave.INPUT]
     outputs = [i for i, v in enumerate(table) if v.causality == slave.OUTPUT]
     assert inputs == list(range(10)) and outputs == list(range(outputs[0], outputs[-1] + 1))
@@ -455,7 +478,10 @@ def native_config_header(guid: str, n_blades: int, table: list) -> str:
             f"#define RBN_N_OUTPUTS {len(outputs)}\n"
             f"#define RBN_OUTPUT_SOURCE_MAX {max(sources)}\n"
             f"#define RBN_LOG_CATEGORIES(X) {cats}\n"
+            f"#define RBN_N_SETTINGS {len(TUNABLE)}\n"
             "static const rbn_var RBN_VARS[RBN_N_VARS] = {\n" + "\n".join(rows) + "\n};\n"
+            "static const unsigned RBN_SETTING_VR[RBN_N_SETTINGS] = {"
+            + ", ".join(str(setting_vr[k]) for k in TUNABLE) + "};\n"
             "static const int RBN_OUTPUT_SOURCE[RBN_N_OUTPUTS] = {" + ", ".join(map(str, sources)) + "};\n")
 
 
@@ -481,8 +507,12 @@ def native_documentation_html(guid: str, params) -> str:
 <p>GUID <code>{guid}</code>. Platform: Linux x86-64 (<code>binaries/linux64</code>); the library is plain C
 (the rotor_fmu kernel and its FMI adapter) and needs only libc and libm: no Python.</p>
 <ul>
-<li>Every model parameter is a constant with the value it was built with (fidelity {html.escape(params.fidelity)},
-integrator generalized-alpha); rebuild with <code>python build_fmu.py --native</code> to change them.</li>
+<li>The integrator's settings <code>rtol</code>, <code>atol</code>, <code>max_step</code> and <code>rho_inf</code>
+are parameters: settable after fmi2Instantiate and in initialization mode (fmi2Error afterwards and outside
+their range); fmi2Reset returns them to the built values.</li>
+<li>Every other model parameter is a constant with the value it was built with (fidelity
+{html.escape(params.fidelity)}, integrator generalized-alpha); rebuild with <code>python build_fmu.py --native</code>
+to change them.</li>
 <li>Inputs are held constant over a step (no input derivatives).</li>
 <li>A step the model cannot take returns fmi2Discard with the state unchanged; a rejected call fmi2Error.</li>
 <li>FMU states: get, set, serialize.</li>

@@ -17,6 +17,9 @@ from fmu_support import FMI_DISCARD, FMI_ERROR, FMI_OK, Instance
 fmpy = pytest.importorskip("fmpy")
 
 N_BLADES = 4
+#: the integrator's settings the native FMU lets an importer set (bake.TUNABLE), and other values of them
+TUNABLE = ("rtol", "atol", "max_step", "rho_inf")
+SETTINGS = dict(rtol=1e-3, atol=1e-5, max_step=5e-3, rho_inf=0.6)
 
 
 @pytest.fixture(scope="module")
@@ -42,12 +45,13 @@ def md(native_dir):
     return fmpy.read_model_description(str(native_dir))
 
 
-def _reference_outputs(names, n_steps, h):
-    """The same outputs from rotor_fmu.simulation.Simulator (default parameters, compiled backend)."""
+def _reference_outputs(names, n_steps, h, **params):
+    """The same outputs from rotor_fmu.simulation.Simulator (default parameters but ``params``,
+    compiled backend)."""
     from rotor_fmu.fmu import rotorblade_slave as slave
     from rotor_fmu.parameters import RotorParameters
     from rotor_fmu.simulation import Simulator
-    sim = Simulator(RotorParameters(n_blades=N_BLADES))
+    sim = Simulator(RotorParameters(n_blades=N_BLADES, **params))
     assert sim.model.backend == "compiled" and sim.p.integrator == "generalized-alpha"
     table = {v.name: v for v in slave.variable_table(N_BLADES)}
     rows = []
@@ -86,13 +90,16 @@ def test_validate_and_exports(native_fmu, native_dir, md):
 
 
 def test_same_variables_as_python_fmu(md):
-    """Inputs and outputs keep the Python FMU's names, value references and input start values;
-    its parameters are constants holding the baked values."""
+    """Inputs and outputs keep the Python FMU's names, value references and input start values; the
+    integrator's settings stay parameters as in the Python FMU (causality parameter, variability
+    fixed, initial exact, the same unit, range and description, the baked value as start); the
+    other parameters are constants holding the baked values."""
     from rotor_fmu.fmu import rotorblade_slave as slave
     from rotor_fmu.parameters import RotorParameters
     table = slave.variable_table(N_BLADES)
     p = RotorParameters(n_blades=N_BLADES)
     by_name = {v.name: v for v in md.modelVariables}
+    assert sorted(w.name for w in md.modelVariables if w.causality == "parameter") == sorted(TUNABLE)
     for vr, v in enumerate(table):
         w = by_name[v.name]
         assert w.valueReference == vr
@@ -100,6 +107,11 @@ def test_same_variables_as_python_fmu(md):
             assert w.causality == v.causality
             if v.causality == slave.INPUT:
                 assert float(w.start) == v.start
+        elif v.name in TUNABLE:
+            assert (w.causality, w.variability, w.initial) == ("parameter", "fixed", "exact")
+            assert float(w.start) == getattr(p, v.field) == v.start
+            assert (float(w.min), float(w.max)) == (v.min, v.max)
+            assert (w.unit, w.description) == (v.unit, v.description)
         else:
             assert (w.causality, w.variability) == ("local", "constant")
             if v.causality == slave.PARAMETER:
@@ -200,6 +212,169 @@ def test_model_bin_holds_the_simulators_data(native_dir):
     assert np.array_equal(d["atol_q"], sim.integrator.atol_q) and np.array_equal(d["y0"], sim.y)
     assert np.array_equal(d["energy0"], sim.energy0)
     assert d["guard"][0] == sim._energy_floor and d["guard"][1] == ENERGY_GUARD_FRACTION
+    assert list(d["settings"]) == [getattr(sim.p, k) for k in TUNABLE]
+    assert np.array_equal(d["coord_size"], sim.model.coordinate_size)
+    assert list(d["tolerance"]) == [sim.model.length_scale, np.sum(sim.model.mass), sim.p.blade_length,
+                                    sim.model.rate_scale]
+
+
+@pytest.mark.parametrize("settings", [SETTINGS, dict(rtol=1e-13, atol=1.0000001e-15, max_step=1e-7, rho_inf=0.0),
+                                      dict(rtol=0.1, atol=1.0, max_step=1.0, rho_inf=1.0),
+                                      dict(rtol=3.3e-5, atol=7.7e-7, max_step=1.23e-3, rho_inf=0.074)])
+def test_settings_config_is_the_python_integrators(native_dir, settings):
+    """bake.settings_config (apply_settings of rotorblade_native.c in Python: the same operations in
+    the same order) gives the configuration and energy floor of the Simulator of those settings bit for
+    bit, from what model.bin holds; and generalized-alpha's coefficients for 20000 rho_inf values."""
+    from rotor_fmu.fmu.native.bake import read_model_bin, settings_config
+    from rotor_fmu.integrators import generalized_alpha_coefficients
+    from rotor_fmu.parameters import RotorParameters
+    from rotor_fmu.simulation import Simulator
+    d = read_model_bin((native_dir / "resources" / "model.bin").read_bytes())
+    sim = Simulator(RotorParameters(n_blades=N_BLADES, **settings))
+    got = settings_config([settings[k] for k in TUNABLE], d["coord_size"], d["tolerance"])
+    cfg = sim.integrator._cfg
+    for k in ("am", "af", "gamma", "beta", "error_constant", "rtol", "max_step"):
+        assert got[k] == getattr(cfg, k), k
+    assert np.array_equal(got["atol_q"], sim.integrator.atol_q) and got["energy_floor"] == sim._energy_floor
+    if settings is SETTINGS:
+        for rho in np.concatenate([np.random.default_rng(1).random(19000), np.linspace(0, 1, 1001)]):
+            c = settings_config([1e-4, 2e-6, 1e-3, rho], d["coord_size"], d["tolerance"])
+            am, af, gamma, beta = generalized_alpha_coefficients(rho)
+            assert (c["am"], c["af"], c["gamma"], c["beta"]) == (am, af, gamma, beta), rho
+
+
+# ---------------------------------------------------------------------- the integrator's settings
+def _bit_identical_run(a, names, ref):
+    assert np.array_equal(a.get(), ref[0])
+    for k in range(1, len(ref)):
+        assert a.step(0.01) == FMI_OK, a.log
+        got = a.get()
+        assert np.array_equal(got, ref[k]), (k, [n for n, x, y in zip(names, got, ref[k]) if x != y])
+
+
+@pytest.mark.parametrize("settings, n_steps, when", [
+    (SETTINGS, 200, "initialization"),
+    (SETTINGS, 50, "instantiated"),
+    # rho_inf = 0.074: Python's (gamma + 1/2) ** 2 is libm's pow, one bit off (gamma + 1/2)^2 rounded
+    (dict(rtol=3e-4, atol=5e-6, max_step=2e-3, rho_inf=0.074), 50, "initialization"),
+], ids=["settings", "set-before-setup", "pow-not-square"])
+def test_integrator_settings_bit_identical_to_simulator(native_dir, md, settings, n_steps, when):
+    """rtol, atol, max_step, rho_inf set after fmi2Instantiate (before fmi2SetupExperiment) or in
+    initialization mode: stepped at 10 ms the native FMU gives the bits of Simulator(RotorParameters(
+    those settings)) stepped the same way, and not the default run's."""
+    names = _outputs(md)
+    ref = _reference_outputs(names, n_steps, 0.01, **settings)
+    default = _reference_outputs(names, n_steps, 0.01)
+    a = Instance(native_dir, md, "settings", initialize=False)
+    try:
+        if when == "instantiated":
+            a.set(**settings)
+        a.fmu.setupExperiment(startTime=0.0)
+        a.fmu.enterInitializationMode()
+        if when == "initialization":
+            a.set(**settings)
+        assert a.fmu.getReal([a.vr(k) for k in TUNABLE]) == [settings[k] for k in TUNABLE]
+        a.fmu.exitInitializationMode()
+        _bit_identical_run(a, names, ref)
+        assert a.fmu.getReal([a.vr(k) for k in TUNABLE]) == [settings[k] for k in TUNABLE]
+    finally:
+        a.free()
+    # the settings changed the run: not the default numbers
+    assert not np.allclose(ref[-1], default[-1], rtol=1e-9, atol=0)
+
+
+def test_integrator_setting_errors(native_dir, md):
+    """A value outside the Python FMU's range (rtol = 1, max_step = -1, atol = 0 of the open end, NaN)
+    is fmi2Error naming parameter, value and range, and changes nothing (all or nothing with other
+    variables in the call); setting after fmi2ExitInitializationMode is fmi2Error; the instance
+    runs on as the default one."""
+    from ctypes import c_double, c_uint
+    names = _outputs(md)
+    default = _reference_outputs(names, 5, 0.01)
+    a = Instance(native_dir, md, "errors", initialize=False)
+    f = a.fmu
+    try:
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+        for name, value, allowed in (("rtol", 1.0, "[1e-13, 0.1] 1"), ("max_step", -1.0, "[1e-07, 1.0] s"),
+                                     ("atol", 0.0, "(1e-15, 1.0] 1"), ("rho_inf", math.nan, "[0.0, 1.0] 1"),
+                                     ("rho_inf", 1.5, "[0.0, 1.0] 1")):
+            n_before = len(a.messages(FMI_ERROR))
+            status = a.call(f.fmi2SetReal, (c_uint * 1)(a.vr(name)), 1, (c_double * 1)(value))
+            assert status == FMI_ERROR
+            msg = a.messages(FMI_ERROR)[n_before:]
+            assert len(msg) == 1 and f"parameter '{name}'" in msg[0] and allowed in msg[0], msg
+            assert ("nan" if math.isnan(value) else "%.17g" % value) in msg[0], msg
+        # all or nothing: a good rtol with a bad max_step and an input sets none of them
+        vrs = (c_uint * 3)(a.vr("rtol"), a.vr("max_step"), a.vr("aero_lift"))
+        assert a.call(f.fmi2SetReal, vrs, 3, (c_double * 3)(1e-3, -1.0, 123.0)) == FMI_ERROR
+        assert f.getReal([a.vr(k) for k in TUNABLE]) == [1e-4, 2e-6, 2.5e-3, 0.8]
+        assert f.getReal([a.vr("aero_lift")]) == [float(a.vars["aero_lift"].start)]
+        f.exitInitializationMode()
+        assert a.call(f.fmi2SetReal, (c_uint * 1)(a.vr("rtol")), 1, (c_double * 1)(1e-3)) == FMI_ERROR
+        assert any("parameter 'rtol' can only be set before fmi2ExitInitializationMode" in m
+                   for m in a.messages(FMI_ERROR)), a.log
+        assert f.getReal([a.vr("rtol")]) == [1e-4]
+        _bit_identical_run(a, names, default)
+    finally:
+        a.free()
+
+
+def test_reset_restores_the_baked_settings(native_dir, md):
+    """fmi2Reset after a run with other settings: the parameters read the baked values again and a
+    rerun without setting them is the default run bit for bit."""
+    names = _outputs(md)
+    ref = _reference_outputs(names, 5, 0.01, **SETTINGS)
+    default = _reference_outputs(names, 5, 0.01)
+    a = Instance(native_dir, md, "reset", params=SETTINGS)
+    try:
+        _bit_identical_run(a, names, ref)
+        assert a.call(a.fmu.fmi2Reset) == FMI_OK
+        assert a.fmu.getReal([a.vr(k) for k in TUNABLE]) == [1e-4, 2e-6, 2.5e-3, 0.8]
+        a.t = 0.0
+        a.fmu.setupExperiment(startTime=0.0)
+        a.fmu.enterInitializationMode()
+        a.fmu.exitInitializationMode()
+        _bit_identical_run(a, names, default)
+    finally:
+        a.free()
+
+
+def test_fmu_state_carries_the_settings(native_dir, md):
+    """An FMU state holds the integrator's settings: set (also serialized, on another instance run with
+    the defaults) it continues with the settings it was taken with; a serialized state whose settings
+    are out of range is refused."""
+    from fmpy.fmi1 import FMICallException
+    names = _outputs(md)
+    ref = _reference_outputs(names, 8, 0.01, **SETTINGS)
+    a = Instance(native_dir, md, "a", params=SETTINGS)
+    b = Instance(native_dir, md, "b")
+    try:
+        _bit_identical_run(a, names, ref[:4])
+        state = a.fmu.getFMUstate()
+        blob = a.fmu.serializeFMUstate(state)
+        _run(b, 2)
+        restored = b.fmu.deSerializeFMUstate(blob)
+        b.fmu.setFMUstate(restored)
+        b.t = a.t
+        assert b.fmu.getReal([b.vr(k) for k in TUNABLE]) == [SETTINGS[k] for k in TUNABLE]
+        for k in range(3, 8):
+            assert np.array_equal(b.get(), ref[k]), k
+            assert b.step(0.01) == FMI_OK, b.log
+        assert np.array_equal(b.get(), ref[8])
+        import struct
+        at = 8 + 4 + 4 + 40 + 4 + 4 + 8 * 13          # the settings in the serialized header
+        assert struct.unpack_from("<4d", blob, at) == tuple(SETTINGS[k] for k in TUNABLE)
+        bad = bytearray(blob)
+        struct.pack_into("<d", bad, at, 1.0)           # rtol = 1
+        with pytest.raises(FMICallException):
+            b.fmu.deSerializeFMUstate(bytes(bad))
+        assert any("parameter 'rtol'" in m for m in b.messages(FMI_ERROR)), b.log
+        b.fmu.freeFMUstate(restored)
+        a.fmu.freeFMUstate(state)
+    finally:
+        a.free()
+        b.free()
 
 
 def test_constants_read_back(native_dir, md):

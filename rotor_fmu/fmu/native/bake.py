@@ -7,12 +7,21 @@
 ``rk_ga_config`` of the Simulator's ``CompiledGeneralizedAlpha``, the initial state ``y0``, the
 body energies at t = 0 and the energy guard's floor and limit.  Nothing is re-derived here.
 
+The integrator's settings ``rtol``, ``atol``, ``max_step`` and ``rho_inf`` (``TUNABLE``) can be set
+at run time in the native FMU; for that the file also holds their baked values ("settings") and
+what the C side recomputes the configuration from ("coord_size": the integrator's per-coordinate
+displacement sizes, "tolerance": length scale, the blades' summed mass samples, blade length and
+rate scale of the energy floor).  :func:`settings_config` is that computation in Python, the
+same operations in the same order as ``apply_settings`` in rotorblade_native.c;
+:func:`sections` checks that it gives the baked configuration bit for bit.
+
 Layout of ``resources/model.bin`` (little-endian):
 
 * header: 8 bytes magic ``b"RBNMODEL"``, uint32 format version (``FORMAT_VERSION``), uint32
   kernel version (``rk_version()`` of the kernel it was baked for), 40 bytes ASCII build id
   (the FMU's GUID, NUL padded), uint32 number of sections;
-* sections, in the fixed order of :func:`sections`: 16 bytes ASCII name (NUL padded), uint32
+* sections, in the fixed order of :func:`sections` (format 2 added "settings", "coord_size" and
+  "tolerance" at the end): 16 bytes ASCII name (NUL padded), uint32
   element type (0 float64, 1 int32, 2 uint8), uint32 padding (0), uint64 element count, then
   the elements (no padding between sections).
 
@@ -27,7 +36,7 @@ import struct
 import numpy as np
 
 MAGIC = b"RBNMODEL"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 F64, I32, U8 = 0, 1, 2
 _HEADER = struct.Struct("<8sII40sI")
 _SECTION = struct.Struct("<16sIIQ")
@@ -39,6 +48,33 @@ GA_INT_FIELDS = ("max_iter", "max_halvings", "max_rejections")
 #: "guard" section: [energy floor J, guard fraction, max_step s, gravity m/s2, prescribed hub
 #: acceleration at t = 0 rad/s2]
 GUARD_FIELDS = ("energy_floor", "guard_fraction", "max_step", "gravity", "beta_acceleration0")
+#: the parameters the native FMU lets an importer set before fmi2ExitInitializationMode, in the order
+#: of the "settings" section (and of rotorblade_native.c's settings array)
+TUNABLE = ("rtol", "atol", "max_step", "rho_inf")
+#: "tolerance" section: [integrator length_scale, sum of the model's mass samples, blade length,
+#: rate scale] (Integrator.__init__'s atol_q, Simulator.__init__'s energy floor)
+TOLERANCE_FIELDS = ("length_scale", "mass_sum", "blade_length", "rate_scale")
+
+
+def settings_config(settings, coord_size, tolerance) -> dict:
+    """What the C side recomputes from the settings [rtol, atol, max_step, rho_inf]: the
+    generalized-alpha coefficients (integrators.generalized_alpha_coefficients and
+    GeneralizedAlpha.__init__), atol_q (Integrator.__init__: atol * length / size), max_step and
+    the energy floor (Simulator.__init__), in the operations and order of apply_settings in
+    rotorblade_native.c.  Python's ``x ** 2`` is libm's pow(x, 2.0), which is not always x * x (1 in
+    about 1200 rho_inf values differ in the last bit): the C side calls libm's pow at run time too
+    (through a volatile exponent, so that the compiler does not fold it into x * x)."""
+    rtol, atol, max_step, rho = (float(x) for x in settings)
+    length, mass_sum, blade_length, rate_scale = (float(x) for x in tolerance)
+    am = (2.0 * rho - 1.0) / (rho + 1.0)
+    af = rho / (rho + 1.0)
+    gamma = 0.5 + af - am
+    beta = 0.25 * (gamma + 0.5) ** 2
+    x = atol * blade_length * rate_scale
+    return dict(am=am, af=af, gamma=gamma, beta=beta, error_constant=beta + 0.5 * (am - af) - 1.0 / 6.0,
+                rtol=rtol, max_step=max_step,
+                atol_q=(atol * length) / np.asarray(coord_size, float),
+                energy_floor=mass_sum * x ** 2 + 1e-300)
 
 
 def simulator_for(params):
@@ -72,6 +108,19 @@ def sections(sim) -> list:
             ("guard", F64, [sim._energy_floor, ENERGY_GUARD_FRACTION, sim.p.max_step, sim.p.gravity,
                             float(sim.model.beta_acceleration)]),
             ("start_inputs", F64, [getattr(sim.inputs, k) for k in INPUT_NAMES])]
+    settings = [float(getattr(sim.p, k)) for k in TUNABLE]
+    size = np.asarray(getattr(model, "coordinate_size", np.ones(nq)), float)
+    tolerance = [float(getattr(model, "length_scale", 1.0)), float(np.sum(model.mass)), float(sim.p.blade_length),
+                 float(model.rate_scale)]
+    # the C side recomputes the configuration from these: it must give the baked one bit for bit
+    again = settings_config(settings, size, tolerance)
+    for k in ("am", "af", "gamma", "beta", "error_constant", "rtol", "max_step"):
+        if again[k] != getattr(cfg, k):
+            raise ValueError(f"recomputed generalized-alpha {k} {again[k]!r} is not the integrator's {getattr(cfg, k)!r}")
+    if not np.array_equal(again["atol_q"], ga._atol_q) or again["energy_floor"] != sim._energy_floor \
+            or again["max_step"] != sim.p.max_step:
+        raise ValueError("recomputed atol_q, energy floor or max_step differ from the Simulator's")
+    out += [("settings", F64, settings), ("coord_size", F64, size), ("tolerance", F64, tolerance)]
     return out
 
 

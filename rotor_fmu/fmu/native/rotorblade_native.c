@@ -7,6 +7,13 @@
  * references, constants' values, which kernel output each FMU output is) and the GUID are compiled in
  * from rotorblade_native_config.h, which build_fmu.py --native writes.
  *
+ * The integrator's settings rtol, atol, max_step and rho_inf are parameters (variability fixed):
+ * settable after fmi2Instantiate and in initialization mode, within the ranges of RotorParameters
+ * (compiled in).  apply_settings recomputes from them what the Python integrator and Simulator
+ * derive (generalized-alpha coefficients, atol_q, max_step, the energy floor) with the same
+ * operations; model.bin holds the baked settings and the data for that, and fmi2Instantiate checks
+ * that the recomputation from the baked settings gives the baked configuration bit for bit.
+ *
  * fmi2DoStep does what rotor_fmu.simulation.Simulator.do_step does with the compiled backend:
  * inputs held over the step, the work of an input jump on a pitch-stiffened blade, the prescribed hub
  * acceleration of the speed drive, a restart of the integrator's memory when the inputs or that
@@ -53,13 +60,22 @@ typedef struct {
 
 /* ---- the variable table (compiled in by build_fmu.py --native) -------------------------- */
 enum { VAR_REAL, VAR_INTEGER, VAR_BOOLEAN, VAR_STRING };
-enum { KIND_INPUT, KIND_OUTPUT, KIND_CONSTANT };
+enum { KIND_INPUT, KIND_OUTPUT, KIND_CONSTANT, KIND_PARAMETER };
+/* the settable parameters, in the order of model.bin's "settings" section (bake.TUNABLE) */
+enum { SET_RTOL, SET_ATOL, SET_MAX_STEP, SET_RHO_INF };
+#define N_SETTINGS 4
 typedef struct {
     int type, kind;
-    double real;          /* Real: start / constant value */
+    double real;          /* Real: start / constant value (a parameter's: the baked value) */
     int integer;          /* Integer, Boolean constant */
     const char *string;   /* String constant */
     const char *name;
+    /* KIND_PARAMETER: index in the settings (SET_*), the allowed range of RotorParameters (low,
+     * high, open ends) and its text as RotorParameters names it; -1, 0, 0, 0, 0, NULL otherwise */
+    int setting;
+    double low, high;
+    int low_open, high_open;
+    const char *allowed;
 } rbn_var;
 
 #ifndef ROTOR_NATIVE_CONFIG
@@ -70,7 +86,11 @@ typedef struct {
  * order of the kernel's inputs without beta'' and gravity), RBN_VARS[], RBN_N_OUTPUTS,
  * RBN_OUTPUT_VR0 (outputs are value references OUTPUT_VR0..OUTPUT_VR0+N_OUTPUTS-1),
  * RBN_OUTPUT_SOURCE[] (index of each output in the pool: rk_outputs' result, then work_in,
- * work_damped, constraint_violation, constraint_violation_rate), RBN_LOG_CATEGORIES(X) */
+ * work_damped, constraint_violation, constraint_violation_rate), RBN_LOG_CATEGORIES(X),
+ * RBN_N_SETTINGS and RBN_SETTING_VR[] (the value reference of each setting, SET_* order) */
+#if RBN_N_SETTINGS != N_SETTINGS
+#error "the FMU's settable parameters must be rtol, atol, max_step, rho_inf"
+#endif
 
 #define N_IN 10
 #if RBN_N_INPUTS != N_IN
@@ -86,7 +106,7 @@ enum { CAT_WARNING, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_INITIALIZATION, CAT_S
 
 /* ---- model.bin (see bake.py) ----------------------------------------------------------- */
 #define MODEL_MAGIC "RBNMODEL"
-#define MODEL_FORMAT_VERSION 1u
+#define MODEL_FORMAT_VERSION 2u
 #define MODEL_MAX_BYTES (256u << 20)
 #define MAX_COUNT 100000000ull  /* no section of a model has more elements: bounds the products below */
 enum { T_F64, T_I32, T_U8 };
@@ -96,7 +116,7 @@ enum { T_F64, T_I32, T_U8 };
 #define INSTANCE_MAGIC 0x52424e49u /* "RBNI" */
 #define STATE_MAGIC 0x52424e53u    /* "RBNS" */
 #define SERIAL_MAGIC "RBNSTATE"
-#define SERIAL_VERSION 1u
+#define SERIAL_VERSION 2u
 
 enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP_COMPLETE, MODE_TERMINATED };
 static const char *const MODE_NAMES[] = {"instantiated", "initialization", "step complete", "terminated"};
@@ -120,6 +140,11 @@ typedef struct {
     int nb, nq, npow, ny, drive, pitch_stiffness;
     double *y0, *energy0;
     double energy_floor, guard_fraction, max_step, gravity, beta_acc0, start_inputs[N_IN];
+    /* the settable parameters (SET_* order): the baked values and the current ones, and what the
+     * configuration is recomputed from (apply_settings) */
+    double baked[N_SETTINGS], settings[N_SETTINGS];
+    double *coord_size;   /* (nq) */
+    double length_scale, mass_sum, blade_length, rate_scale;
 
     /* the simulation state (cur) and the copy a failed step restores (saved) */
     size_t n_doubles, state_bytes;
@@ -143,7 +168,7 @@ typedef struct FmuState {
     uint32_t magic;
     size_t state_bytes;
     int mode, stop_defined;
-    double time, start_time, stop_time, inputs[N_IN];
+    double time, start_time, stop_time, inputs[N_IN], settings[N_SETTINGS];
     unsigned char *sim;
 } FmuState;
 
@@ -288,6 +313,44 @@ static void kernel_inputs(const Instance *inst, const double *in, double beta_ac
     u[6] = beta_acc;
     u[7] = inst->gravity;
     for (int k = 6; k < N_IN; k++) u[k + 2] = in[k];
+}
+
+/* The configuration of the settings in inst->settings, as Python derives it from RotorParameters
+ * (bake.settings_config is this in Python): integrators.generalized_alpha_coefficients(rho_inf) and
+ * GeneralizedAlpha's error constant, Integrator's atol_q = atol * length / size, max_step (the
+ * integrator's and the step-count check's), Simulator's energy floor.  Python's x ** 2 is libm's
+ * pow(x, 2.0), not always x * x: pow is called at run time (a volatile exponent keeps the compiler
+ * from folding it into x * x). */
+static void apply_settings(Instance *inst)
+{
+    static volatile double two = 2.0;
+    const double *s = inst->settings;
+    double r = s[SET_RHO_INF], atol = s[SET_ATOL];
+    rk_ga_config *c = &inst->cfg;
+    double am = (2.0 * r - 1.0) / (r + 1.0), af = r / (r + 1.0);
+    double gamma = 0.5 + af - am;
+    double beta = 0.25 * pow(gamma + 0.5, two);
+    c->am = am;
+    c->af = af;
+    c->gamma = gamma;
+    c->beta = beta;
+    c->error_constant = beta + 0.5 * (am - af) - 1.0 / 6.0;
+    c->rtol = s[SET_RTOL];
+    c->max_step = s[SET_MAX_STEP];
+    inst->max_step = s[SET_MAX_STEP];
+    double scaled = atol * inst->length_scale;
+    for (int k = 0; k < inst->nq; k++) inst->atol_q[k] = scaled / inst->coord_size[k];
+    double x = atol * inst->blade_length * inst->rate_scale;
+    inst->energy_floor = inst->mass_sum * pow(x, two) + 1e-300;
+}
+
+/* 1 if value is in the allowed range of parameter v (RotorParameters.validate) */
+static int in_range(const rbn_var *v, double value)
+{
+    if (!isfinite(value)) return 0;
+    if (value < v->low || (v->low_open && value == v->low)) return 0;
+    if (value > v->high || (v->high_open && value == v->high)) return 0;
+    return 1;
 }
 
 /* the Simulator just built: t = 0, y0, the start inputs acting, no integrator memory yet */
@@ -463,7 +526,50 @@ static int uri_to_path(const char *uri, int decode, char *path, size_t n)
     return 1;
 }
 
-enum { SPEC_N_INT = 11, SPEC_N_REAL = 25, SPEC_N_ARRAYS = 20, GUARD_N = 5 };
+enum { SPEC_N_INT = 11, SPEC_N_REAL = 25, SPEC_N_ARRAYS = 20, GUARD_N = 5, TOLERANCE_N = 4 };
+#define N_SECTIONS (3 + SPEC_N_ARRAYS + 12)
+
+/* the configuration recomputed from the baked settings must be the baked one, bit for bit (else the
+ * run-time settings would not be the Python integrator's); 0 or 1 with err */
+static int check_settings(Instance *inst, char *err, size_t errlen)
+{
+    for (int k = 0; k < N_SETTINGS; k++) {
+        const rbn_var *v = &RBN_VARS[RBN_SETTING_VR[k]];
+        if (v->kind != KIND_PARAMETER || v->setting != k || v->type != VAR_REAL) {
+            snprintf(err, errlen, "the variable table's settable parameters are not in model.bin's order");
+            return 1;
+        }
+        if (v->real != inst->baked[k] || !in_range(v, inst->baked[k])) {
+            snprintf(err, errlen, "model.bin setting %s = %.17g is not the start value %.17g of the variable table, "
+                     "or outside %s", v->name, inst->baked[k], v->real, v->allowed);
+            return 1;
+        }
+    }
+    rk_ga_config baked = inst->cfg;
+    double *atol_q = (double *)malloc(sizeof(double) * (size_t)inst->nq);
+    if (!atol_q) {
+        snprintf(err, errlen, "out of memory");
+        return 1;
+    }
+    memcpy(atol_q, inst->atol_q, sizeof(double) * (size_t)inst->nq);
+    double floor_ = inst->energy_floor, max_step = inst->max_step;
+    memcpy(inst->settings, inst->baked, sizeof inst->settings);
+    apply_settings(inst);
+    const rk_ga_config *c = &inst->cfg;
+    const char *what = c->am != baked.am ? "am" : c->af != baked.af ? "af" : c->gamma != baked.gamma ? "gamma"
+                       : c->beta != baked.beta ? "beta" : c->error_constant != baked.error_constant ? "error_constant"
+                       : c->rtol != baked.rtol ? "rtol" : c->max_step != baked.max_step ? "max_step"
+                       : inst->max_step != max_step ? "guard max_step"
+                       : inst->energy_floor != floor_ ? "energy floor" : NULL;
+    for (int k = 0; !what && k < inst->nq; k++)
+        if (inst->atol_q[k] != atol_q[k]) what = "atol_q";
+    free(atol_q);
+    if (what) {
+        snprintf(err, errlen, "model.bin: the %s recomputed from the baked settings is not the baked one", what);
+        return 1;
+    }
+    return 0;
+}
 
 /* load and check model.bin, build the kernel model; 0 or 1 with `err` */
 static int load_model(Instance *inst, const char *resources, char *err, size_t errlen)
@@ -490,7 +596,7 @@ static int load_model(Instance *inst, const char *resources, char *err, size_t e
     char magic[8], build_id[41] = {0};
     uint32_t version, kernel_version, n_sections;
     int32_t sizes[6], spec_int[SPEC_N_INT];
-    double spec_real[SPEC_N_REAL], ga_real[9], guard[GUARD_N];
+    double spec_real[SPEC_N_REAL], ga_real[9], guard[GUARD_N], tolerance[TOLERANCE_N];
     int32_t ga_int[3];
     if (*(const uint8_t *)&one != 1) {
         snprintf(err, errlen, "model.bin is little-endian; this machine is not");
@@ -550,7 +656,8 @@ static int load_model(Instance *inst, const char *resources, char *err, size_t e
     inst->cyclic = (uint8_t *)malloc((size_t)nq);
     inst->y0 = (double *)malloc(sizeof(double) * (size_t)ny);
     inst->energy0 = (double *)malloc(sizeof(double) * (size_t)(1 + 4 * nb));
-    if (!inst->atol_q || !inst->typical_q || !inst->cyclic || !inst->y0 || !inst->energy0) {
+    inst->coord_size = (double *)malloc(sizeof(double) * (size_t)nq);
+    if (!inst->atol_q || !inst->typical_q || !inst->cyclic || !inst->y0 || !inst->energy0 || !inst->coord_size) {
         snprintf(err, errlen, "out of memory");
         goto done;
     }
@@ -559,14 +666,17 @@ static int load_model(Instance *inst, const char *resources, char *err, size_t e
         !section(&r, "cyclic", T_U8, (uint64_t)nq, inst->cyclic) || !section(&r, "y0", T_F64, (uint64_t)ny, inst->y0) ||
         !section(&r, "energy0", T_F64, (uint64_t)(1 + 4 * nb), inst->energy0) ||
         !section(&r, "guard", T_F64, GUARD_N, guard) ||
-        !section(&r, "start_inputs", T_F64, N_IN, inst->start_inputs))
+        !section(&r, "start_inputs", T_F64, N_IN, inst->start_inputs) ||
+        !section(&r, "settings", T_F64, N_SETTINGS, inst->baked) ||
+        !section(&r, "coord_size", T_F64, (uint64_t)nq, inst->coord_size) ||
+        !section(&r, "tolerance", T_F64, TOLERANCE_N, tolerance))
         goto bad;
     if (r.off != r.size) {
         snprintf(err, errlen, "%s has %zu bytes after its last section", path, r.size - r.off);
         goto done;
     }
-    if (n_sections != 3 + SPEC_N_ARRAYS + 9) {
-        snprintf(err, errlen, "%s counts %u sections, this FMU reads %d", path, n_sections, 3 + SPEC_N_ARRAYS + 9);
+    if (n_sections != N_SECTIONS) {
+        snprintf(err, errlen, "%s counts %u sections, this FMU reads %d", path, n_sections, N_SECTIONS);
         goto done;
     }
     {
@@ -631,10 +741,20 @@ static int load_model(Instance *inst, const char *resources, char *err, size_t e
         snprintf(err, errlen, "model.bin: max_step must be > 0");
         goto done;
     }
+    inst->length_scale = tolerance[0];
+    inst->mass_sum = tolerance[1];
+    inst->blade_length = tolerance[2];
+    inst->rate_scale = tolerance[3];
+    for (int k = 0; k < nq; k++)
+        if (!(inst->coord_size[k] > 0)) {
+            snprintf(err, errlen, "model.bin: coord_size[%d] = %g is not > 0", k, inst->coord_size[k]);
+            goto done;
+        }
     inst->nb = nb;
     inst->nq = nq;
     inst->npow = npow;
     inst->ny = ny;
+    if (check_settings(inst, err, errlen)) goto done;
     ok = 1;
     goto done;
 bad:
@@ -656,6 +776,7 @@ static void free_instance(Instance *inst)
     free(inst->cyclic);
     free(inst->y0);
     free(inst->energy0);
+    free(inst->coord_size);
     free(inst->cur);
     free(inst->saved);
     free(inst->pool);
@@ -675,6 +796,8 @@ static void reset_values(Instance *inst)
     inst->stop_defined = 0;
     inst->discarded = 0;
     memcpy(inst->inputs, inst->start_inputs, sizeof inst->inputs);
+    memcpy(inst->settings, inst->baked, sizeof inst->settings);   /* the baked settings again */
+    apply_settings(inst);
     initial_state(inst);
 }
 
@@ -833,8 +956,8 @@ FMI2_EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     inst->mode = MODE_STEP_COMPLETE;
     log_msg(inst, fmi2OK, CAT_INITIALIZATION,
             "initialised at t = %.17g s: %d blades, %d coordinates, the model baked into resources/model.bin, "
-            "generalized-alpha with max_step %g s, rtol %g", inst->time, inst->nb, inst->nq, inst->cfg.max_step,
-            inst->cfg.rtol);
+            "generalized-alpha with max_step %g s, rtol %g, atol %g, rho_inf %g", inst->time, inst->nb, inst->nq,
+            inst->cfg.max_step, inst->cfg.rtol, inst->settings[SET_ATOL], inst->settings[SET_RHO_INF]);
     return fmi2OK;
 }
 
@@ -885,6 +1008,7 @@ FMI2_EXPORT fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[
         const rbn_var *v = &RBN_VARS[vr[i]];
         if (v->kind == KIND_OUTPUT) value[i] = inst->pool[RBN_OUTPUT_SOURCE[vr[i] - RBN_OUTPUT_VR0]];
         else if (v->kind == KIND_INPUT) value[i] = inst->inputs[vr[i]];
+        else if (v->kind == KIND_PARAMETER) value[i] = inst->settings[v->setting];
         else value[i] = v->real;
     }
     return fmi2OK;
@@ -922,15 +1046,33 @@ FMI2_EXPORT fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[
     Instance *inst = as_instance(c);
     if (!inst) return fmi2Error;
     if (check_vrs(inst, "fmi2SetReal", vr, nvr, value, VAR_REAL) != fmi2OK) return fmi2Error;
-    for (size_t i = 0; i < nvr; i++) {   /* all or nothing: every reference checked first */
+    int settings = 0;
+    for (size_t i = 0; i < nvr; i++) {   /* all or nothing: every reference and value checked first */
         const rbn_var *v = &RBN_VARS[vr[i]];
+        if (v->kind == KIND_PARAMETER) {
+            /* variability fixed: after fmi2Instantiate and in initialization mode only */
+            if (inst->mode > MODE_INITIALIZATION)
+                return error(inst, "fmi2SetReal: parameter '%s' can only be set before fmi2ExitInitializationMode "
+                             "(the instance is in mode '%s'; fmi2Reset starts again with the baked value)",
+                             v->name, MODE_NAMES[inst->mode]);
+            if (!in_range(v, value[i]))
+                return error(inst, "fmi2SetReal: parameter '%s' = %.17g is invalid; allowed: %s", v->name, value[i],
+                             v->allowed);
+            settings = 1;
+            continue;
+        }
         if (v->kind != KIND_INPUT)
             return error(inst, "fmi2SetReal: variable '%s' (%s) cannot be set", v->name,
                          v->kind == KIND_OUTPUT ? "output" : "constant: baked into this FMU at build time");
         if (inst->mode == MODE_TERMINATED)
             return error(inst, "fmi2SetReal: input '%s' cannot be set after fmi2Terminate", v->name);
     }
-    for (size_t i = 0; i < nvr; i++) inst->inputs[vr[i]] = value[i];
+    for (size_t i = 0; i < nvr; i++) {
+        const rbn_var *v = &RBN_VARS[vr[i]];
+        if (v->kind == KIND_PARAMETER) inst->settings[v->setting] = value[i];
+        else inst->inputs[vr[i]] = value[i];
+    }
+    if (settings) apply_settings(inst);
     /* before initialisation the outputs follow the inputs set; later they change in fmi2DoStep */
     if (nvr && inst->mode < MODE_STEP_COMPLETE) inst->pool_valid = 0;
     return fmi2OK;
@@ -1307,6 +1449,7 @@ FMI2_EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
     st->start_time = inst->start_time;
     st->stop_time = inst->stop_time;
     memcpy(st->inputs, inst->inputs, sizeof st->inputs);
+    memcpy(st->settings, inst->settings, sizeof st->settings);
     memcpy(st->sim, inst->cur, inst->state_bytes);
     *FMUstate = st;
     return fmi2OK;
@@ -1324,6 +1467,8 @@ FMI2_EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
     inst->start_time = st->start_time;
     inst->stop_time = st->stop_time;
     memcpy(inst->inputs, st->inputs, sizeof inst->inputs);
+    memcpy(inst->settings, st->settings, sizeof inst->settings);   /* the state's integrator settings */
+    apply_settings(inst);
     memcpy(inst->cur, st->sim, inst->state_bytes);
     inst->pool_valid = 0;
     inst->discarded = 0;
@@ -1344,8 +1489,9 @@ FMI2_EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 }
 
 /* serialized: magic[8], uint32 version, uint32 state bytes, GUID[40], int32 mode, int32 stop_defined,
- * double time, start_time, stop_time, inputs[10], then the state block */
-#define SERIAL_HEAD (8 + 4 + 4 + 40 + 4 + 4 + 8 * (3 + N_IN))
+ * double time, start_time, stop_time, inputs[10], settings[4] (rtol, atol, max_step, rho_inf), then
+ * the state block */
+#define SERIAL_HEAD (8 + 4 + 4 + 40 + 4 + 4 + 8 * (3 + N_IN + N_SETTINGS))
 
 FMI2_EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
 {
@@ -1381,6 +1527,7 @@ FMI2_EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUst
     memcpy(p, &stop_defined, 4), p += 4;
     memcpy(p, times, sizeof times), p += sizeof times;
     memcpy(p, st->inputs, sizeof st->inputs), p += sizeof st->inputs;
+    memcpy(p, st->settings, sizeof st->settings), p += sizeof st->settings;
     memcpy(p, st->sim, inst->state_bytes);
     return fmi2OK;
 }
@@ -1398,7 +1545,7 @@ FMI2_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte s
     uint32_t version, bytes;
     int32_t mode, stop_defined;
     char guid[41] = {0};
-    double times[3], inputs[N_IN];
+    double times[3], inputs[N_IN], settings[N_SETTINGS];
     if (memcmp(p, SERIAL_MAGIC, 8) != 0) return error(inst, "fmi2DeSerializeFMUstate: not a RotorBladeNative state");
     p += 8;
     memcpy(&version, p, 4), p += 4;
@@ -1408,12 +1555,19 @@ FMI2_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte s
     memcpy(&stop_defined, p, 4), p += 4;
     memcpy(times, p, sizeof times), p += sizeof times;
     memcpy(inputs, p, sizeof inputs), p += sizeof inputs;
+    memcpy(settings, p, sizeof settings), p += sizeof settings;
     if (version != SERIAL_VERSION || bytes != inst->state_bytes || strncmp(guid, RBN_GUID, 40) != 0)
         return error(inst, "fmi2DeSerializeFMUstate: the state is of another build or version of this FMU");
     if (mode < MODE_INSTANTIATED || mode > MODE_TERMINATED || (stop_defined != 0 && stop_defined != 1) ||
         !isfinite(times[0]) || !isfinite(times[1]) || !isfinite(times[2]))
         return error(inst, "fmi2DeSerializeFMUstate: corrupt state (mode %d, times %g %g %g)", (int)mode, times[0],
                      times[1], times[2]);
+    for (int k = 0; k < N_SETTINGS; k++) {
+        const rbn_var *v = &RBN_VARS[RBN_SETTING_VR[k]];
+        if (!in_range(v, settings[k]))
+            return error(inst, "fmi2DeSerializeFMUstate: corrupt state (parameter '%s' = %.17g outside %s)", v->name,
+                         settings[k], v->allowed);
+    }
     /* every double of the simulation state finite, the flags 0/1: nothing the kernel would trip on */
     const unsigned char *block = p;
     for (size_t k = 0; k < inst->n_doubles; k++) {
@@ -1443,6 +1597,7 @@ FMI2_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte s
     st->start_time = times[1];
     st->stop_time = times[2];
     memcpy(st->inputs, inputs, sizeof inputs);
+    memcpy(st->settings, settings, sizeof settings);
     *FMUstate = st;
     return fmi2OK;
 }
