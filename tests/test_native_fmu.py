@@ -320,6 +320,20 @@ def test_integrator_setting_errors(native_dir, md):
         a.free()
 
 
+def test_max_step_setting_bounds_the_internal_steps(native_dir, md):
+    """The internal-step-count check uses the max_step set: with max_step = 1e-7 a 0.2 s step needs
+    2e6 internal steps, more than 10^6: fmi2Discard at once, the state unchanged (at the baked 2.5 ms
+    that step is 80 internal steps, no discard)."""
+    a = Instance(native_dir, md, "tiny", params=dict(max_step=1e-7))
+    try:
+        before = _state_probe(a)
+        assert a.step(0.2) == FMI_DISCARD
+        assert any("internal steps of at most max_step = 1e-07 s" in m for m in a.messages(FMI_DISCARD)), a.log
+        assert np.array_equal(before[0], _state_probe(a)[0])
+    finally:
+        a.free()
+
+
 def test_reset_restores_the_baked_settings(native_dir, md):
     """fmi2Reset after a run with other settings: the parameters read the baked values again and a
     rerun without setting them is the default run bit for bit."""
