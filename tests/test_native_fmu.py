@@ -87,6 +87,11 @@ def test_validate_and_exports(native_fmu, native_dir, md):
     if shutil.which("ldd"):
         r = subprocess.run(["ldd", str(lib)], capture_output=True, text=True)
         assert "python" not in r.stdout.lower()
+    if shutil.which("objdump"):   # no glibc symbol newer than 2.28 (pow bound to its old version)
+        import re
+        out = subprocess.run(["objdump", "-T", str(lib)], capture_output=True, text=True, check=True).stdout
+        versions = {tuple(int(x) for x in v.split(".")) for v in re.findall(r"GLIBC_(\d+(?:\.\d+)+)", out)}
+        assert versions and max(versions) <= (2, 28), sorted(versions)[-3:]
 
 
 def test_same_variables_as_python_fmu(md):

@@ -33,6 +33,13 @@
 
 #include "rotor_kernel.h"
 
+#if defined(__GLIBC__) && defined(__x86_64__)
+/* as in rotor_kernel.c: glibc 2.29 gave pow a new symbol version; bind the old one so that the
+ * library still needs no glibc symbol newer than 2.14 (the old pow is a wrapper around the same
+ * implementation: the same results for the finite arguments of apply_settings) */
+__asm__(".symver pow,pow@GLIBC_2.2.5");
+#endif
+
 /* ---- FMI 2.0 types (as in fmi2TypesPlatform.h / fmi2FunctionTypes.h) ---------------------- */
 typedef void *fmi2Component;
 typedef void *fmi2ComponentEnvironment;
