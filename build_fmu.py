@@ -545,7 +545,8 @@ def build_native(blades: int = 4, out: Path | str = DEFAULT_NATIVE_OUT, check: b
 
     # the GUID identifies the sources, the baked model and the interface
     h = hashlib.sha256()
-    for src in (NATIVE_SOURCE, KERNEL_DIR / "rotor_kernel.c", KERNEL_DIR / "rotor_kernel.h"):
+    for src in (NATIVE_SOURCE, PACKAGE / "fmu" / "fmi2_types.h", KERNEL_DIR / "rotor_kernel.c",
+                KERNEL_DIR / "rotor_kernel.h"):
         h.update(src.read_bytes() + b"\0")
     h.update(model_bin(params, "") + b"\0" + xml("{}"))
     guid = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"rotor-fmu-native:{h.hexdigest()}")) + "}"
