@@ -808,7 +808,7 @@ RK_HOT static void rotary(rk_model *m, int b, const double *kn, double betad, co
     }
     for (int j = 0; j < n; j++) {
         const double *R0 = m->RT + (size_t)j * gs, *R1 = R0 + (size_t)n * gs, *R2 = R1 + (size_t)n * gs;
-        int sparse = !m->plan_pts->dense, lo = sparse ? m->rlo[j] : 0, len = sparse ? m->rhi[j] - lo : g;
+        int lo = m->rlo[j], len = m->rhi[j] - lo;     /* the points where R_j is nonzero */
         Q[nh1 + j] += dot3n(R0 + lo, th + lo, R1 + lo, th + gs + lo, R2 + lo, th + 2 * gs + lo, len);
     }
     double GA[3][3];
@@ -1431,8 +1431,10 @@ int rk_blade_terms(rk_model *m, const double *u, const double *q, const double *
     return st;
 }
 
-/* LU with partial pivoting of the (nblade x nblade) block M_k at Mb (stride nc, offset 1,1) */
+/* the blade block's pivots, for its LU (below) */
 static int32_t *blade_piv(rk_model *m) { return (int32_t *)(m->X0); }
+RK_HOT static int lu_factor_ld(double *A, int lda, int32_t *piv, int n);
+RK_HOT static void lu_solve_ld(const double *A, int lda, const int32_t *piv, int n, double *x);
 
 /* The blade's own block of M (its hinge and elastic coordinates) is symmetric positive definite (a
  * kinetic energy): Cholesky, half the operations of LU; LU with partial pivoting (as
@@ -1457,25 +1459,11 @@ RK_HOT static int block_factor(rk_model *m, const double *Mb)
         }
     }
     if (!m->block_lu) return 1;
-    int32_t *piv = blade_piv(m);
     for (int i = 0; i < n; i++)
         for (int j = 0; j < n; j++) C[i * n + j] = Mb[(1 + i) * nc + 1 + j];
-    for (int k = 0; k < n; k++) {
-        int p = k;
-        double best = fabs(C[k * n + k]);
-        for (int i = k + 1; i < n; i++)
-            if (fabs(C[i * n + k]) > best) { best = fabs(C[i * n + k]); p = i; }
-        piv[k] = p;
-        if (p != k)
-            for (int j = 0; j < n; j++) { double t = C[k * n + j]; C[k * n + j] = C[p * n + j]; C[p * n + j] = t; }
-        double d = C[k * n + k];
-        if (d == 0.0) return 0;
-        for (int i = k + 1; i < n; i++) {
-            double l = C[i * n + k] / d;
-            C[i * n + k] = l;
-            for (int j = k + 1; j < n; j++) C[i * n + j] -= l * C[k * n + j];
-        }
-    }
+    lu_factor_ld(C, n, blade_piv(m), n);
+    for (int k = 0; k < n; k++)
+        if (C[k * n + k] == 0.0) return 0;   /* singular: the caller's accelerations are NaN */
     return 1;
 }
 RK_HOT static void block_solve(rk_model *m, double *x)
@@ -1495,19 +1483,7 @@ RK_HOT static void block_solve(rk_model *m, double *x)
         }
         return;
     }
-    const int32_t *piv = blade_piv(m);
-    for (int k = 0; k < n; k++)
-        if (piv[k] != k) { double t = x[k]; x[k] = x[piv[k]]; x[piv[k]] = t; }
-    for (int i = 0; i < n; i++) {
-        double s = x[i];
-        for (int k = 0; k < i; k++) s -= C[i * n + k] * x[k];
-        x[i] = s;
-    }
-    for (int i = n - 1; i >= 0; i--) {
-        double s = x[i];
-        for (int k = i + 1; k < n; k++) s -= C[i * n + k] * x[k];
-        x[i] = s / C[i * n + i];
-    }
+    lu_solve_ld(C, n, blade_piv(m), n, x);
 }
 
 /* RotorModel.solve after all_blades(): a (nq), powers (2 + nb), hub torque */
