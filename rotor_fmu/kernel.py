@@ -135,6 +135,11 @@ def open_library(path):
     lib.rk_radau_advance.argtypes = [vp, vp, vp, ctypes.c_double, vp, ctypes.c_double, vp, ctypes.c_char_p,
                                      ctypes.c_int]
     lib.rk_energy_residuals.argtypes = [vp, vp, vp, vp, ctypes.c_double, vp]
+    if hasattr(lib, "rk_set_blade_symmetry"):
+        lib.rk_set_blade_symmetry.argtypes = [ctypes.c_void_p, ctypes.c_int]
+        lib.rk_set_blade_symmetry.restype = ctypes.c_int
+        lib.rk_symmetry_counts.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        lib.rk_symmetry_counts.restype = None
     optional = [f for f in ("rk_ga_lu_solve",) if hasattr(lib, f)]   # absent from older builds (benchmarks)
     for f in optional:
         getattr(lib, f).argtypes = [vp, vp, vp]
@@ -279,6 +284,33 @@ class CompiledRotorModel(RotorModel):
         #: (key, outputs dict, energy vector) of the latest rk_outputs call; ``_out`` holds
         #: that call's result as long as this entry stands (every call replaces it)
         self._post = None
+
+    @property
+    def blade_symmetry(self) -> bool:
+        """Whether the kernel evaluates one blade for all when the blades are alike (rk_set_blade_symmetry:
+        every blade's coordinates and rates equal bit for bit, no cyclic input, no elastic hub, no
+        strip loads).  On by default; the results are the same either way, only the time differs."""
+        lib = self._lib
+        if not hasattr(lib, "rk_set_blade_symmetry"):
+            return False
+        was = lib.rk_set_blade_symmetry(self._handle, 1)
+        lib.rk_set_blade_symmetry(self._handle, was)
+        return bool(was)
+
+    @blade_symmetry.setter
+    def blade_symmetry(self, on: bool) -> None:
+        if not hasattr(self._lib, "rk_set_blade_symmetry"):
+            if on:
+                raise RuntimeError("this kernel build has no rk_set_blade_symmetry (rebuild the kernel)")
+            return
+        self._lib.rk_set_blade_symmetry(self._handle, 1 if on else 0)
+
+    def symmetry_counts(self) -> tuple[int, int]:
+        """(evaluations of the blades' terms, of which with the blades alike) since this model was made."""
+        c = np.zeros(2, dtype=np.int64)
+        if hasattr(self._lib, "rk_symmetry_counts"):
+            self._lib.rk_symmetry_counts(self._handle, c.ctypes.data)
+        return int(c[0]), int(c[1])
 
     def __del__(self):
         h = getattr(self, "_handle", None)

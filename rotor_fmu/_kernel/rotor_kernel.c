@@ -136,6 +136,12 @@ struct rk_model {
     double hub_acc[3];         /* the hub accelerations (beta'', x'', z'') of the last solve */
     int failed;                /* the momentum inflow did not converge (message) */
     char message[256];
+    /* axisymmetric rotor (blades_alike): every blade in the same state, nothing that tells the blades
+     * apart, so every blade's terms are blade 0's */
+    int symmetry_on;           /* rk_set_blade_symmetry; on by default */
+    int alike;                 /* the last all_blades_keep found the blades alike */
+    double *ga_r0;             /* (nblade) scratch of ga_block_solve */
+    int64_t n_terms, n_alike;  /* all_blades_keep calls, and those that found the blades alike */
 };
 
 /* per-blade kinematic vectors stored in kin[b*KIN + ...]; vecs rows e^_x, e^_y, e^_z, e_y,
@@ -150,6 +156,20 @@ enum { K_EX = 0, K_EY = 3, K_EZ = 6, K_EY2 = 9, K_OM = 12, K_OMD = 15, K_EYD = 1
 enum { QS_U0Y = 0, QS_U0Z, QS_EYY, QS_EYZ, QS_TH, QS_SL, QS_VEL = QS_SL + 3, QS_N = QS_VEL + 3 };
 
 int rk_version(void) { return RK_VERSION; }
+
+void rk_symmetry_counts(const rk_model *m, int64_t *counts)
+{
+    counts[0] = m ? m->n_terms : 0;
+    counts[1] = m ? m->n_alike : 0;
+}
+
+int rk_set_blade_symmetry(rk_model *m, int on)
+{
+    if (!m) return -1;
+    int was = m->symmetry_on;
+    m->symmetry_on = on != 0;
+    return was;
+}
 int rk_nq(const rk_model *m) { return m->nq; }
 int rk_npow(const rk_model *m) { return m->npow; }
 const char *rk_message(const rk_model *m) { return m ? m->message : ""; }
@@ -272,6 +292,7 @@ rk_model *rk_new(const rk_spec *spec)
     rk_model *m = calloc(1, sizeof(*m));
     if (!m) return NULL;
     m->s = *spec;
+    m->symmetry_on = 1;
     int nb = spec->nb, g = spec->g, n = spec->n, ok = 1;
     m->nh = (spec->flap_free ? 1 : 0) + (spec->lag_free ? 1 : 0);
     m->nblade = m->nh + n;
@@ -330,6 +351,7 @@ rk_model *rk_new(const rk_spec *spec)
     m->aero = alloc(m, nb);
     m->X0 = alloc(m, m->nblade);
     m->X1 = alloc(m, m->nblade);
+    m->ga_r0 = alloc(m, m->nblade);
     m->chol = alloc(m, (size_t)m->nblade * m->nblade);
     m->Dm = alloc(m, 2 * nn);                       /* and dK/dpitch as scratch */
     m->kin = alloc(m, (size_t)nb * KIN);
@@ -1384,6 +1406,38 @@ RK_HOT RK_NOINLINE static void blade_one(rk_model *m, int b, const double *u, co
     if (m->pre_kin) *aero_power += m->aero_qs[b];
 }
 
+/* Are the blades' equations the same?  Each blade's terms are a function of its own coordinates
+ * and rates, the hub's rate, the inputs and the data every blade shares; the blade's azimuth
+ * enters only through the cyclic inputs (lift and, for pitched sections, pitch), the elastic hub's
+ * axes and the strip loads' inflow over the whole rotor.  Without those, blades whose coordinates
+ * and rates are equal bit for bit have equal terms bit for bit (the same operations on the same
+ * numbers), so blade 0's are copied: an axisymmetric rotor in axisymmetric conditions, as
+ * the paper's scene, evaluates one blade instead of nb.  Any difference, however small (a
+ * Jacobian's perturbation, a cyclic input), evaluates every blade. */
+static int blades_alike(const rk_model *m, const double *u, const double *q, const double *v)
+{
+    const rk_spec *p = &m->s;
+    if (!m->symmetry_on || p->nb < 2 || m->nhub || p->quasi_steady) return 0;
+    if (u[4] != 0.0 || u[5] != 0.0) return 0;
+    if (p->pitch_stiffness && (u[10] != 0.0 || u[11] != 0.0)) return 0;
+    size_t nbl = (size_t)m->nblade, bytes = sizeof(double) * nbl;
+    for (int b = 1; b < p->nb; b++)
+        if (memcmp(q + 1, q + 1 + b * nbl, bytes) || memcmp(v + 1, v + 1 + b * nbl, bytes)) return 0;
+    return 1;
+}
+
+/* blade b's terms and per-blade results as blade 0's (blades_alike) */
+static void copy_blade0(rk_model *m, int b)
+{
+    size_t nc = (size_t)m->nc;
+    memcpy(m->Mall + b * nc * nc, m->Mall, sizeof(double) * nc * nc);
+    memcpy(m->Qall + b * nc, m->Qall, sizeof(double) * nc);
+    m->aero[b] = m->aero[0];
+    memcpy(m->kin + (size_t)b * KIN, m->kin, sizeof(double) * KIN);
+    memcpy(m->A + 9 * (size_t)b, m->A, sizeof(double) * 9);
+    memcpy(m->Adot + 9 * (size_t)b, m->Adot, sizeof(double) * 9);
+}
+
 /* every blade's terms; keep: their L, F and s in Lall, Fall, sall (outputs).  Quasi-steady: the
  * kinematics of every blade first (each in its slot), the strip loads with the inflow of the
  * whole rotor, then the blades' terms with those loads */
@@ -1399,10 +1453,14 @@ static int all_blades_keep(rk_model *m, const double *u, const double *q, const 
         qs_loads(m, u, q, v);
         m->pre_kin = 1;
     }
+    m->alike = !m->pre_kin && blades_alike(m, u, q, v);
+    m->n_terms++;
+    m->n_alike += m->alike;
     for (int b = 0; b < m->s.nb; b++) {
         use_slot(m, b);
-        blade_one(m, b, u, q, v, m->Mall + (size_t)b * nc * nc, m->Qall + (size_t)b * nc, m->aero + b,
-                  inertial_only);
+        if (m->alike && b > 0) copy_blade0(m, b);
+        else blade_one(m, b, u, q, v, m->Mall + (size_t)b * nc * nc, m->Qall + (size_t)b * nc, m->aero + b,
+                       inertial_only);
         if (keep) {
             memcpy(m->Lall + b * Ls, m->L, sizeof(double) * Ls);
             memcpy(m->Fall + b * Fs, m->F, sizeof(double) * Fs);
@@ -1508,10 +1566,15 @@ static void solve_after_terms(rk_model *m, const double *u, const double *v, dou
             for (int b = 0; b < nb; b++) {
                 const double *Mb = m->Mall + (size_t)b * nc * nc, *Qb = m->Qall + (size_t)b * nc;
                 double *X0 = a + 1 + b * nbl, *X1 = m->X1;
-                int ok = block_factor(m, Mb);
-                for (int i = 0; i < nbl; i++) { X0[i] = Qb[1 + i]; X1[i] = Mb[(1 + i) * nc]; }
-                if (ok) { block_solve(m, X0); block_solve(m, X1); }
-                else for (int i = 0; i < nbl; i++) X0[i] = X1[i] = nan;
+                if (m->alike && b > 0) {   /* blade 0's solves (its X1 stashed in its Q row) */
+                    memcpy(X0, a + 1, sizeof(double) * nbl);
+                    memcpy(X1, m->Qall + 1, sizeof(double) * nbl);
+                } else {
+                    int ok = block_factor(m, Mb);
+                    for (int i = 0; i < nbl; i++) { X0[i] = Qb[1 + i]; X1[i] = Mb[(1 + i) * nc]; }
+                    if (ok) { block_solve(m, X0); block_solve(m, X1); }
+                    else for (int i = 0; i < nbl; i++) X0[i] = X1[i] = nan;
+                }
                 for (int i = 0; i < nbl; i++) { s0 += Mb[(1 + i) * nc] * X0[i]; s1 += Mb[(1 + i) * nc] * X1[i]; }
                 /* stash X1 in the blade's Q row (Q_k no longer needed) */
                 double *Qw = m->Qall + (size_t)b * nc + 1;
@@ -1533,8 +1596,9 @@ static void solve_after_terms(rk_model *m, const double *u, const double *v, dou
         for (int b = 0; b < nb; b++) {
             const double *Mb = m->Mall + (size_t)b * nc * nc, *Qb = m->Qall + (size_t)b * nc;
             double *ak = a + 1 + b * nbl;
-            for (int i = 0; i < nbl; i++) ak[i] = Qb[1 + i] - Mb[(1 + i) * nc] * betadd;
-            if (nbl) {
+            if (m->alike && b > 0) memcpy(ak, a + 1, sizeof(double) * nbl);
+            else for (int i = 0; i < nbl; i++) ak[i] = Qb[1 + i] - Mb[(1 + i) * nc] * betadd;
+            if (nbl && !(m->alike && b > 0)) {
                 if (block_factor(m, Mb)) block_solve(m, ak);
                 else for (int i = 0; i < nbl; i++) ak[i] = nan;
             }
@@ -1548,8 +1612,9 @@ static void solve_after_terms(rk_model *m, const double *u, const double *v, dou
     /* powers; note Q_loc[:, 0] is intact (only Q rows 1.. were used as scratch) */
     double aero_sum = 0.0, damp_sum = 0.0;
     for (int b = 0; b < nb; b++) aero_sum += m->aero[b];
+    double bd = 0.0;
     for (int b = 0; b < nb; b++) {
-        double bd = blade_damping_power(m, b, v);
+        if (!(m->alike && b > 0)) bd = blade_damping_power(m, b, v);   /* alike: blade 0's */
         const double *Mb = m->Mall + (size_t)b * nc * nc;
         const double *ak = a + 1 + b * nbl;
         double mk = 0.0;
@@ -1676,8 +1741,11 @@ int rk_body_energies(rk_model *m, const double *u, const double *q, const double
     /* the mass blocks only: inertial terms (the forces are not needed) */
     if (m->s.has_damping) damping_at(m, v[0]);
     int nc = m->nc;
-    for (int b = 0; b < m->s.nb; b++)
-        blade_one(m, b, u, q, v, m->Mall + (size_t)b * nc * nc, m->Qall + (size_t)b * nc, m->aero + b, 1);
+    m->alike = blades_alike(m, u, q, v);
+    for (int b = 0; b < m->s.nb; b++) {
+        if (m->alike && b > 0) copy_blade0(m, b);
+        else blade_one(m, b, u, q, v, m->Mall + (size_t)b * nc * nc, m->Qall + (size_t)b * nc, m->aero + b, 1);
+    }
     energies_after_terms(m, u, q, v, out, NULL);
     return RK_OK;
 }
@@ -2004,8 +2072,28 @@ static int ga_block_pattern(const rk_model *m, const double *S)
     return 1;
 }
 
-/* the hub block S_HH (at most 3 x 3) gathered, factorised and stored back at its places */
-static void ga_block_factor(const rk_model *m, double *S, int32_t *piv)
+/* every blade's rows of S (its diagonal block and its hub columns) equal blade 0's bit for bit:
+ * an axisymmetric rotor's Jacobian at a symmetric state (blades_alike) */
+static int ga_blocks_alike(const rk_model *m, const double *S)
+{
+    int nq = m->nq, nb = m->s.nb, nbl = m->nblade, nh = 1 + m->nhub, hidx[3];
+    if (!m->symmetry_on || m->nhub) return 0;
+    hub_index(m, hidx);
+    for (int k = 1; k < nb; k++) {
+        int o = 1 + k * nbl;
+        for (int i = 0; i < nbl; i++) {
+            const double *Si = S + (size_t)(o + i) * nq, *S0 = S + (size_t)(1 + i) * nq;
+            if (memcmp(Si + o, S0 + 1, sizeof(double) * nbl)) return 0;
+            for (int j = 0; j < nh; j++)
+                if (memcmp(Si + hidx[j], S0 + hidx[j], sizeof(double))) return 0;
+        }
+    }
+    return 1;
+}
+
+/* the hub block S_HH (at most 3 x 3) gathered, factorised and stored back at its places; the blade
+ * blocks factorised in place (blade 0's copied when ga_blocks_alike: returns 1) */
+static int ga_block_factor(const rk_model *m, double *S, int32_t *piv)
 {
     int nq = m->nq, nb = m->s.nb, nbl = m->nblade, nh = 1 + m->nhub, hidx[3];
     double Hh[9] = {0};
@@ -2018,13 +2106,23 @@ static void ga_block_factor(const rk_model *m, double *S, int32_t *piv)
         piv[hidx[i]] = hp[i];
         for (int j = 0; j < nh; j++) S[(size_t)hidx[i] * nq + hidx[j]] = Hh[i * nh + j];
     }
+    int alike = ga_blocks_alike(m, S);
     for (int k = 0; k < nb; k++) {
         int o = 1 + k * nbl;
-        lu_factor_ld(S + (size_t)o * nq + o, nq, piv + o, nbl);
+        if (alike && k > 0) {    /* blade 0's factors and pivots */
+            for (int i = 0; i < nbl; i++)
+                memcpy(S + (size_t)(o + i) * nq + o, S + (size_t)(1 + i) * nq + 1, sizeof(double) * nbl);
+            for (int i = 0; i < nbl; i++) piv[o + i] = piv[1 + i];
+        } else {
+            lu_factor_ld(S + (size_t)o * nq + o, nq, piv + o, nbl);
+        }
     }
+    return alike;
 }
 
-static void ga_block_solve(const rk_model *m, const double *S, const int32_t *piv, double *x)
+/* alike: the blade blocks are copies of blade 0's (ga_block_factor returned 1), so a blade whose
+ * right-hand side equals blade 0's has blade 0's solution */
+static void ga_block_solve(const rk_model *m, const double *S, const int32_t *piv, double *x, int alike)
 {
     int nq = m->nq, nb = m->s.nb, nbl = m->nblade, nh = 1 + m->nhub, hidx[3];
     double Hh[9] = {0}, xh[3] = {0};
@@ -2037,6 +2135,7 @@ static void ga_block_solve(const rk_model *m, const double *S, const int32_t *pi
     }
     lu_solve_ld(Hh, nh, hp, nh, xh);
     for (int i = 0; i < nh; i++) x[hidx[i]] = xh[i];
+    double *r0 = m->ga_r0;   /* blade 0's right-hand side before its solve */
     for (int k = 0; k < nb; k++) {
         int o = 1 + k * nbl;
         for (int i = 0; i < nbl; i++) {
@@ -2045,7 +2144,11 @@ static void ga_block_solve(const rk_model *m, const double *S, const int32_t *pi
             for (int j = 0; j < nh; j++) s -= Si[hidx[j]] * xh[j];
             x[o + i] = s;
         }
-        lu_solve_ld(S + (size_t)o * nq + o, nq, piv + o, nbl, x + o);
+        if (alike && k == 0) memcpy(r0, x + 1, sizeof(double) * nbl);
+        if (alike && k > 0 && !memcmp(x + o, r0, sizeof(double) * nbl))
+            memcpy(x + o, x + 1, sizeof(double) * nbl);
+        else
+            lu_solve_ld(S + (size_t)o * nq + o, nq, piv + o, nbl, x + o);
     }
 }
 
@@ -2061,8 +2164,7 @@ static void ga_factor(ga_ctx *x, double h)
     /* np.eye(n) - cq f_q - cv f_v: the diagonal as (1 - cq fq) - cv fv */
     for (int i = 0; i < n; i++) S[(size_t)i * n + i] = (1.0 - cq * fq[(size_t)i * n + i]) - cv * fv[(size_t)i * n + i];
     if (ga_block_pattern(x->m, S)) {
-        ga_block_factor(x->m, S, x->mem->piv);
-        x->mem->scal[S_LUOK] = 2.0;
+        x->mem->scal[S_LUOK] = ga_block_factor(x->m, S, x->mem->piv) ? 3.0 : 2.0;
     } else {
         lu_factor(S, x->mem->piv, n);
         x->mem->scal[S_LUOK] = 1.0;
@@ -2073,7 +2175,7 @@ static void ga_factor(ga_ctx *x, double h)
 /* x <- S^-1 x with the factors ga_factor left (dense, or the blocks of ga_block_factor) */
 static void ga_lu_solve(const rk_model *m, const rk_ga_memory *mem, double *x)
 {
-    if (mem->scal[S_LUOK] == 2.0) ga_block_solve(m, mem->lu, mem->piv, x);
+    if (mem->scal[S_LUOK] >= 2.0) ga_block_solve(m, mem->lu, mem->piv, x, mem->scal[S_LUOK] == 3.0);
     else lu_solve(mem->lu, mem->piv, m->nq, x);
 }
 

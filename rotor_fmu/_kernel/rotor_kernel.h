@@ -15,7 +15,7 @@
 #define RK_FAIL 1      /* a step failure: the message says why */
 #define RK_ERROR 2     /* bad arguments / out of memory */
 
-#define RK_VERSION 2
+#define RK_VERSION 3
 
 /* The model: sizes, flags, scalars and the blade basis at the Gauss points (row-major,
  * the numpy layouts of rotor_fmu.basis.BladeBasis).  rk_new copies every array. */
@@ -57,6 +57,15 @@ typedef struct rk_model rk_model;
 rk_model *rk_new(const rk_spec *spec);
 void rk_free(rk_model *m);
 int rk_version(void);
+/* An axisymmetric rotor in axisymmetric conditions evaluates one blade for all (on by default): when
+ * every blade's coordinates and rates are equal bit for bit and no input or hub motion tells the
+ * blades apart (cyclic lift or pitch, the elastic hub, the quasi-steady strip loads), blade 0's terms
+ * and solves are copied to the others, which would compute the same numbers.  0 evaluates every
+ * blade always.  Returns the previous setting (-1 for a NULL model). */
+int rk_set_blade_symmetry(rk_model *m, int on);
+/* counts[0]: evaluations of every blade's terms since rk_new (rk_solve, rk_outputs, the Jacobian's),
+ * counts[1]: those that found the blades alike and evaluated blade 0 only */
+void rk_symmetry_counts(const rk_model *m, int64_t *counts);
 int rk_nq(const rk_model *m);
 /* length of the power vector: 2 + nb, and nb more (the air's power on each blade) when quasi-steady */
 int rk_npow(const rk_model *m);
@@ -107,7 +116,8 @@ int rk_ga_advance(rk_model *m, const rk_ga_config *c, const double *u, double t,
                   rk_ga_memory *mem, char *msg, int msglen);
 /* x <- S^-1 x with the iteration matrix S = I - b' h^2 f_q - g' h f_v factorised in mem (by the
  * last rk_ga_advance; dense, or by blocks when S has the grouped Jacobian's block lower-triangular
- * pattern: scal[5] = 1 or 2); RK_ERROR if no factorisation is held (scal[5] = 0) */
+ * pattern: scal[5] = 1 or 2; 3 when the blade blocks are alike and factorised once, as
+ * rk_set_blade_symmetry says); RK_ERROR if no factorisation is held (scal[5] = 0) */
 int rk_ga_lu_solve(const rk_model *m, const rk_ga_memory *mem, double *x);
 
 /* one explicit RK4 communication interval (rotor_fmu.integrators.RK4) */
