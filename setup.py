@@ -16,11 +16,14 @@ class plain_c_build_ext(build_ext):
 
 
 # -Wno-psabi: the kernel's 4-double vectors (GCC vector extension) have no AVX registers in the
-# baseline clone; they never cross a function boundary (always_inline helpers), so no ABI is involved
+# baseline clone; they never cross a function boundary (always_inline helpers), so no ABI is involved.
+# -fno-wrapv: Python's own CFLAGS (sysconfig) carry -fwrapv, under which GCC may not assume that the
+# kernel's int index arithmetic never wraps, and vectorises its factorisations less well (the FE blade's
+# 62x62 Cholesky: the paper scene 1.13x faster without it, the modal one 1.02x; same results)
 setup(
     ext_modules=[Extension("rotor_fmu._rotor_kernel", sources=["rotor_fmu/_kernel/rotor_kernel.c"],
                            depends=["rotor_fmu/_kernel/rotor_kernel.h"],
-                           extra_compile_args=["-O3", "-std=c99", "-fno-math-errno", "-fopenmp-simd", "-Wno-psabi"],
+                           extra_compile_args=["-O3", "-std=c99", "-fno-math-errno", "-fopenmp-simd", "-Wno-psabi", "-fno-wrapv"],
                            libraries=["m"], optional=True)],
     cmdclass={"build_ext": plain_c_build_ext},
 )

@@ -2051,49 +2051,51 @@ static void hub_index(const rk_model *m, int *idx)
     for (int i = 0; i < m->nhub; i++) idx[1 + i] = m->nq - m->nhub + i;
 }
 
-static int ga_block_pattern(const rk_model *m, const double *S)
+/* The Jacobian's pattern, which the iteration matrix S = I - cq f_q - cv f_v shares: 2 dense; 3 block
+ * lower-triangular (the grouped Jacobian of several blades: no blade's coordinates in the hub's rows,
+ * none in another blade's rows), factorised by blocks; 4 the same with every blade's rows (its block
+ * and its hub columns) equal to blade 0's bit for bit (an axisymmetric rotor at a symmetric state,
+ * rk_set_blade_symmetry), so that blade 0's factors serve every blade.  Found once per Jacobian and
+ * kept in scal[S_JAC] (1: a Jacobian whose pattern is not known yet). */
+enum { JAC_NONE = 0, JAC_UNKNOWN = 1, JAC_DENSE = 2, JAC_BLOCKS = 3, JAC_BLOCKS_ALIKE = 4 };
+
+static int zero_in(const double *fq, const double *fv, size_t k) { return fq[k] == 0.0 && fv[k] == 0.0; }
+
+static int ga_jacobian_pattern(const rk_model *m, const double *fq, const double *fv)
 {
-    int nq = m->nq, nb = m->s.nb, nbl = m->nblade, hidx[3];
-    if (nb < 2 || m->nhub > 2) return 0;       /* one blade: its group writes whole columns */
+    int nq = m->nq, nb = m->s.nb, nbl = m->nblade, nh = 1 + m->nhub, hidx[3];
+    if (nb < 2 || m->nhub > 2) return JAC_DENSE;    /* one blade: its group writes whole columns */
     hub_index(m, hidx);
     for (int k = 0; k < nb; k++) {
         int o = 1 + k * nbl;
-        for (int i = 0; i <= m->nhub; i++)       /* hub rows, blade k's columns */
+        for (int i = 0; i < nh; i++)             /* hub rows, blade k's columns */
             for (int j = 0; j < nbl; j++)
-                if (S[(size_t)hidx[i] * nq + o + j] != 0.0) return 0;
+                if (!zero_in(fq, fv, (size_t)hidx[i] * nq + o + j)) return JAC_DENSE;
         for (int l = 0; l < nb; l++) {           /* blade k's rows, blade l's columns */
             if (l == k) continue;
             int ol = 1 + l * nbl;
             for (int i = 0; i < nbl; i++)
                 for (int j = 0; j < nbl; j++)
-                    if (S[(size_t)(o + i) * nq + ol + j] != 0.0) return 0;
+                    if (!zero_in(fq, fv, (size_t)(o + i) * nq + ol + j)) return JAC_DENSE;
         }
     }
-    return 1;
-}
-
-/* every blade's rows of S (its diagonal block and its hub columns) equal blade 0's bit for bit:
- * an axisymmetric rotor's Jacobian at a symmetric state (blades_alike) */
-static int ga_blocks_alike(const rk_model *m, const double *S)
-{
-    int nq = m->nq, nb = m->s.nb, nbl = m->nblade, nh = 1 + m->nhub, hidx[3];
-    if (!m->symmetry_on || m->nhub) return 0;
-    hub_index(m, hidx);
     for (int k = 1; k < nb; k++) {
         int o = 1 + k * nbl;
         for (int i = 0; i < nbl; i++) {
-            const double *Si = S + (size_t)(o + i) * nq, *S0 = S + (size_t)(1 + i) * nq;
-            if (memcmp(Si + o, S0 + 1, sizeof(double) * nbl)) return 0;
+            size_t ri = (size_t)(o + i) * nq, r0 = (size_t)(1 + i) * nq, w = sizeof(double) * nbl;
+            if (memcmp(fq + ri + o, fq + r0 + 1, w) || memcmp(fv + ri + o, fv + r0 + 1, w)) return JAC_BLOCKS;
             for (int j = 0; j < nh; j++)
-                if (memcmp(Si + hidx[j], S0 + hidx[j], sizeof(double))) return 0;
+                if (memcmp(fq + ri + hidx[j], fq + r0 + hidx[j], sizeof(double)) ||
+                    memcmp(fv + ri + hidx[j], fv + r0 + hidx[j], sizeof(double)))
+                    return JAC_BLOCKS;
         }
     }
-    return 1;
+    return JAC_BLOCKS_ALIKE;
 }
 
 /* the hub block S_HH (at most 3 x 3) gathered, factorised and stored back at its places; the blade
- * blocks factorised in place (blade 0's copied when ga_blocks_alike: returns 1) */
-static int ga_block_factor(const rk_model *m, double *S, int32_t *piv)
+ * blocks factorised in place (alike: blade 0's factors copied to the others) */
+static void ga_block_factor(const rk_model *m, double *S, int32_t *piv, int alike)
 {
     int nq = m->nq, nb = m->s.nb, nbl = m->nblade, nh = 1 + m->nhub, hidx[3];
     double Hh[9] = {0};
@@ -2106,7 +2108,6 @@ static int ga_block_factor(const rk_model *m, double *S, int32_t *piv)
         piv[hidx[i]] = hp[i];
         for (int j = 0; j < nh; j++) S[(size_t)hidx[i] * nq + hidx[j]] = Hh[i * nh + j];
     }
-    int alike = ga_blocks_alike(m, S);
     for (int k = 0; k < nb; k++) {
         int o = 1 + k * nbl;
         if (alike && k > 0) {    /* blade 0's factors and pivots */
@@ -2117,7 +2118,6 @@ static int ga_block_factor(const rk_model *m, double *S, int32_t *piv)
             lu_factor_ld(S + (size_t)o * nq + o, nq, piv + o, nbl);
         }
     }
-    return alike;
 }
 
 /* alike: the blade blocks are copies of blade 0's (ga_block_factor returned 1), so a blade whose
@@ -2152,24 +2152,48 @@ static void ga_block_solve(const rk_model *m, const double *S, const int32_t *pi
     }
 }
 
+/* S = I - cq f_q - cv f_v (np.eye(n) - cq f_q - cv f_v: the diagonal as (1 - cq fq) - cv fv),
+ * factorised; by blocks, only the entries the block factors and solves read are formed */
+static inline double ga_entry(const double *fq, const double *fv, double cq, double cv, int n, int i, int j)
+{
+    size_t k = (size_t)i * n + j;
+    return i == j ? (1.0 - cq * fq[k]) - cv * fv[k] : -cq * fq[k] - cv * fv[k];
+}
+
 static void ga_factor(ga_ctx *x, double h)
 {
     const rk_ga_config *c = x->c;
+    const rk_model *m = x->m;
     int n = x->nq;
     double cc = (1 - c->af) / (1 - c->am);
     double cq = c->beta * h * h * cc, cv = c->gamma * h * cc;
-    double *S = x->mem->lu;
+    double *S = x->mem->lu, *scal = x->mem->scal;
     const double *fq = x->mem->f_q, *fv = x->mem->f_v;
-    for (size_t i = 0; i < (size_t)n * n; i++) S[i] = -cq * fq[i] - cv * fv[i];
-    /* np.eye(n) - cq f_q - cv f_v: the diagonal as (1 - cq fq) - cv fv */
-    for (int i = 0; i < n; i++) S[(size_t)i * n + i] = (1.0 - cq * fq[(size_t)i * n + i]) - cv * fv[(size_t)i * n + i];
-    if (ga_block_pattern(x->m, S)) {
-        x->mem->scal[S_LUOK] = ga_block_factor(x->m, S, x->mem->piv) ? 3.0 : 2.0;
-    } else {
+    if (scal[S_JAC] == JAC_UNKNOWN) scal[S_JAC] = ga_jacobian_pattern(m, fq, fv);
+    int pat = (int)scal[S_JAC];
+    if (pat != JAC_BLOCKS && pat != JAC_BLOCKS_ALIKE) {
+        for (size_t i = 0; i < (size_t)n * n; i++) S[i] = -cq * fq[i] - cv * fv[i];
+        for (int i = 0; i < n; i++) S[(size_t)i * n + i] = (1.0 - cq * fq[(size_t)i * n + i]) - cv * fv[(size_t)i * n + i];
         lu_factor(S, x->mem->piv, n);
-        x->mem->scal[S_LUOK] = 1.0;
+        scal[S_LUOK] = 1.0;
+    } else {
+        int alike = pat == JAC_BLOCKS_ALIKE && m->symmetry_on;
+        int nb = m->s.nb, nbl = m->nblade, nh = 1 + m->nhub, hidx[3];
+        hub_index(m, hidx);
+        for (int i = 0; i < nh; i++)
+            for (int j = 0; j < nh; j++) S[(size_t)hidx[i] * n + hidx[j]] = ga_entry(fq, fv, cq, cv, n, hidx[i], hidx[j]);
+        for (int k = 0; k < nb; k++) {
+            int o = 1 + k * nbl;
+            for (int i = o; i < o + nbl; i++) {
+                for (int j = 0; j < nh; j++) S[(size_t)i * n + hidx[j]] = ga_entry(fq, fv, cq, cv, n, i, hidx[j]);
+                if (alike && k > 0) continue;    /* blade 0's factors are copied */
+                for (int j = o; j < o + nbl; j++) S[(size_t)i * n + j] = ga_entry(fq, fv, cq, cv, n, i, j);
+            }
+        }
+        ga_block_factor(m, S, x->mem->piv, alike);
+        scal[S_LUOK] = alike ? 3.0 : 2.0;
     }
-    x->mem->scal[S_LUH] = h;
+    scal[S_LUH] = h;
 }
 
 /* x <- S^-1 x with the factors ga_factor left (dense, or the blocks of ga_block_factor) */
@@ -2288,7 +2312,7 @@ static int ga_step(ga_ctx *x, double t, double *y, double h, double *err_out, ch
                 return ST_FAIL;
             }
             mem->counters[3]++;
-            mem->scal[S_JAC] = 1.0;
+            mem->scal[S_JAC] = JAC_UNKNOWN;   /* its pattern is found at the next factorisation */
             mem->scal[S_FRESH] = 1.0;
             ga_factor(x, h);
         } else if (attempt == 1) {
