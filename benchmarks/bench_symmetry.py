@@ -13,7 +13,8 @@ whose loads couple the blades through the inflow (quasi-steady) show 0 alike eva
 ratio near 1.
 
 Each scene runs through ``Simulator`` at its communication step with its input signals sampled at
-every communication point and all outputs asked for after every step (as an FMU importer does).
+every communication point (before the clock starts) and all outputs asked for after every step (as
+an FMU importer does).
 CPU time (``time.process_time``), BLAS on one thread, medians of the repeats with the spread.
 """
 from __future__ import annotations
@@ -53,10 +54,11 @@ def run(p, inputs, step, t_end, symmetry):
     sim = Simulator(p)
     sim.model.blade_symmetry = symmetry
     n = int(round(t_end / step))
+    schedule = [inputs(k * step) for k in range(n)]    # the scene's signals, sampled before the clock runs
     outs = []
     c0 = time.process_time()
-    for _ in range(n):
-        sim.inputs = inputs(sim.t)
+    for k in range(n):
+        sim.inputs = schedule[k]
         sim.do_step(step)
         outs.append(sim.outputs())
     cpu = time.process_time() - c0

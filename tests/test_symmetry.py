@@ -4,8 +4,8 @@ When every blade's coordinates and rates are equal bit for bit and nothing tells
 the kernel evaluates blade 0 and copies its terms, block solves and iteration-matrix factors to the
 other blades.  It must change nothing but the time: runs with it on and off give the same states
 and outputs, bit for bit; it must actually be used where it applies (else these tests prove
-nothing), and never where the blades differ (a cyclic input, one blade disturbed, the elastic hub,
-the strip loads' shared inflow).  The symmetric runs also agree with the numpy model
+nothing: also under the quasi-steady strip loads, whose inflow sums every blade's thrust), and never
+where the blades differ (a cyclic input, one blade disturbed, the elastic hub).  The symmetric runs also agree with the numpy model
 (tests/test_kernel.py: test_simulator_backends_agree on the paper scene).
 """
 from __future__ import annotations
@@ -20,6 +20,12 @@ from rotor_fmu.simulation import Simulator
 
 pytestmark = pytest.mark.skipif(not kernel.available(), reason=f"kernel not built: {kernel.unavailable_reason()}")
 
+def _air(collective=0.1, climb_speed=0.5, **cyclic):
+    """Quasi-steady inputs: the paper's shaft torque, pitch and climb instead of the prescribed lift."""
+    return lambda u: Inputs(shaft_torque=u.shaft_torque, shaft_speed=u.shaft_speed, collective=collective,
+                            climb_speed=climb_speed, **cyclic)
+
+
 #: axisymmetric configurations: (parameters, inputs replacing the paper's or None)
 ALIKE = {
     "paper-modal": (dict(), None),
@@ -27,6 +33,9 @@ ALIKE = {
     "rigid-3": (dict(fidelity="rigid", n_blades=3), None),
     "fe": (dict(fidelity="fe", n_elements=3), None),
     "modal-flap-locked-gravity": (dict(flap_hinge="locked", phi0=0.03, gravity=9.81), None),
+    # the strip loads' uniform inflow sums every blade's thrust (blade 0's, nb times, in the same order)
+    "rigid-qs-hover": (dict(fidelity="rigid", aero_model="quasi-steady"), _air(climb_speed=0.0)),
+    "modal-qs-climb-twist": (dict(aero_model="quasi-steady", pretwist=-0.14), _air()),
 }
 
 
@@ -55,9 +64,9 @@ def _bitwise_equal(a, b):
 
 @pytest.mark.parametrize("name", list(ALIKE))
 def test_shortcut_changes_nothing_but_is_used(name):
-    params, _ = ALIKE[name]
-    on, out_on, lu_on = _run(params, True)
-    off, out_off, lu_off = _run(params, False)
+    params, inputs = ALIKE[name]
+    on, out_on, lu_on = _run(params, True, inputs=inputs)
+    off, out_off, lu_off = _run(params, False, inputs=inputs)
     assert _bitwise_equal(on.y, off.y)
     assert _bitwise_equal(out_on, out_off)
     assert (on.integrator.n_eval, on.integrator.n_steps) == (off.integrator.n_eval, off.integrator.n_steps)
@@ -86,11 +95,12 @@ def test_cyclic_lift_or_a_disturbed_blade_evaluates_every_blade():
         assert _bitwise_equal(on.y, off.y) and _bitwise_equal(out_on, out_off)
 
 
-@pytest.mark.parametrize("params", [dict(fidelity="rigid", hub_support="elastic", n_blades=3),
-                                    dict(fidelity="rigid", aero_model="quasi-steady")])
-def test_elastic_hub_and_strip_loads_evaluate_every_blade(params):
-    on, out_on, _ = _run(params, True, steps=10)
-    off, out_off, _ = _run(params, False, steps=10)
+@pytest.mark.parametrize("params, inputs", [(dict(fidelity="rigid", hub_support="elastic", n_blades=3), None),
+                                            (dict(fidelity="rigid", aero_model="quasi-steady"), _air(cyclic_cos=0.02)),
+                                            (dict(aero_model="quasi-steady"), _air(cyclic_sin=-0.01))])
+def test_elastic_hub_and_cyclic_pitch_evaluate_every_blade(params, inputs):
+    on, out_on, _ = _run(params, True, steps=10, inputs=inputs)
+    off, out_off, _ = _run(params, False, steps=10, inputs=inputs)
     assert on.counts[1] == 0
     assert _bitwise_equal(on.y, off.y) and _bitwise_equal(out_on, out_off)
 

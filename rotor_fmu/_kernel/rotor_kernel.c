@@ -141,6 +141,7 @@ struct rk_model {
     int symmetry_on;           /* rk_set_blade_symmetry; on by default */
     int alike;                 /* the last all_blades_keep found the blades alike */
     double *ga_r0;             /* (nblade) scratch of ga_block_solve */
+    double *qs_tp;             /* (2 g) blade 0's point terms of the strip sums (alike) */
     int64_t n_terms, n_alike;  /* all_blades_keep calls, and those that found the blades alike */
 };
 
@@ -336,7 +337,8 @@ rk_model *rk_new(const rk_spec *spec)
         m->aU = alloc(m, (size_t)nb * g * QS_N);
         m->Fqs = alloc(m, (size_t)nb * g * 3);
         m->aero_qs = alloc(m, nb);
-        if (!m->aero_qs) ok = 0;
+        m->qs_tp = alloc(m, 2 * (size_t)g);
+        if (!m->aero_qs || !m->qs_tp) ok = 0;
     }
     m->s.K_pitch = spec->pitch_stiffness ? dup(m, spec->K_pitch, 3 * nn, &ok) : NULL;
     m->Kb = alloc(m, nn);
@@ -932,9 +934,9 @@ static void pitched_stiffness(rk_model *m, double pitch, double *dK)
 static void qs_strip(rk_model *m, double vi, double *T, double *dT, double *F)
 {
     const rk_spec *p = &m->s;
-    int ng = p->nb * p->g, g = p->g;
+    int g = p->g, ng = m->alike ? g : p->nb * g;     /* alike: blade 0's points only */
     double half = 0.5 * p->air_density * p->chord, a = p->lift_slope, cd0 = p->drag_coefficient;
-    double thrust = 0.0, dthrust = 0.0;
+    double thrust = 0.0, dthrust = 0.0, *tp = m->qs_tp, *dtp = tp + g;
     for (int k = 0; k < ng; k++) {
         const double *w = m->aU + (size_t)k * QS_N;
         double wl = p->w_lift[k % g], wd = p->w_drag[k % g];
@@ -944,13 +946,15 @@ static void qs_strip(rk_model *m, double vi, double *T, double *dT, double *F)
         double alpha = w[QS_TH] - atan2(-Uy, Uz);
         double lift = half * a * wl * alpha * Um, drag = half * cd0 * wd * Um;
         double Fy = lift * Uz + drag * Uy, Fz = -lift * Uy + drag * Uz;
-        thrust += Fy * eyy + Fz * eyz;
+        double tk = Fy * eyy + Fz * eyz;
+        if (m->alike) tp[k] = tk; else thrust += tk;
         double dUy = -eyy, dUz = -eyz;
         double dUm = (Uy * dUy + Uz * dUz) / Um, dal = (Uz * dUy - Uy * dUz) / (Um * Um);
         double dli = half * a * wl * (dal * Um + alpha * dUm), ddr = half * cd0 * wd * dUm;
         double dFy = dli * Uz + lift * dUz + ddr * Uy + drag * dUy;
         double dFz = -dli * Uy - lift * dUy + ddr * Uz + drag * dUz;
-        dthrust += dFy * eyy + dFz * eyz;
+        double dtk = dFy * eyy + dFz * eyz;
+        if (m->alike) dtp[k] = dtk; else dthrust += dtk;
         if (F) {
             double *f = F + 3 * (size_t)k;
             f[0] = 0.0; f[1] = Fy; f[2] = Fz;
@@ -961,6 +965,8 @@ static void qs_strip(rk_model *m, double vi, double *T, double *dT, double *F)
             }
         }
     }
+    for (int b = 0; m->alike && b < p->nb; b++)    /* the full sum's order, every blade's terms blade 0's */
+        for (int k = 0; k < g; k++) { thrust += tp[k]; dthrust += dtp[k]; }
     *T = thrust;
     *dT = dthrust;
 }
@@ -974,7 +980,8 @@ static void qs_loads(rk_model *m, const double *u, const double *q, const double
     int nb = p->nb, g = p->g, n = p->n;
     double betad = v[0], r = p->hub_radius, V = u[8];
     /* the air velocity relative to each section: U0 = -V_c e^_y - v_p, turned into the section */
-    for (int b = 0; b < nb; b++) {
+    int ne = m->alike ? 1 : nb;   /* blades evaluated (blades_alike: blade 0 for all) */
+    for (int b = 0; b < ne; b++) {
         use_slot(m, b);
         const double *kn = m->kin + b * KIN, *ey = kn + K_EY, *ez = kn + K_EZ, *om = kn + K_OM;
         double phi, theta, phid, thetad;
@@ -1044,8 +1051,8 @@ static void qs_loads(rk_model *m, const double *u, const double *q, const double
         }
     }
     /* torque about the shaft and the air's power on each blade */
-    double torque = 0.0;
-    for (int b = 0; b < nb; b++) {
+    double torque = 0.0, *tq = m->qs_tp;
+    for (int b = 0; b < ne; b++) {
         use_slot(m, b);
         const double *kn = m->kin + b * KIN, *ex = kn + K_EX, *ey = kn + K_EY;
         double power = 0.0;
@@ -1054,10 +1061,15 @@ static void qs_loads(rk_model *m, const double *u, const double *q, const double
             const double *vel = m->aU + ((size_t)b * g + gi) * QS_N + QS_VEL;
             double rp[3] = {s[0] + r * ex[0], s[1] + r * ex[1], s[2] + r * ex[2]}, c[3];
             crs(rp, F, c);
-            torque -= dot3(c, ey);
+            double t = dot3(c, ey);
+            if (m->alike) tq[gi] = t; else torque -= t;
             power += dot3(F, vel);
         }
         m->aero_qs[b] = power;
+    }
+    for (int b = 0; m->alike && b < nb; b++) {
+        for (int gi = 0; gi < g; gi++) torque -= tq[gi];
+        m->aero_qs[b] = m->aero_qs[0];
     }
     double tip_speed = sqrt(betad * p->radius * betad * p->radius);
     int nondim = tip_speed > 1e-9;
@@ -1408,29 +1420,31 @@ RK_HOT RK_NOINLINE static void blade_one(rk_model *m, int b, const double *u, co
 
 /* Are the blades' equations the same?  Each blade's terms are a function of its own coordinates
  * and rates, the hub's rate, the inputs and the data every blade shares; the blade's azimuth
- * enters only through the cyclic inputs (lift and, for pitched sections, pitch), the elastic hub's
- * axes and the strip loads' inflow over the whole rotor.  Without those, blades whose coordinates
+ * enters only through the cyclic inputs (lift and, for pitched sections or strip loads, pitch) and
+ * the elastic hub's axes.  Without those, blades whose coordinates
  * and rates are equal bit for bit have equal terms bit for bit (the same operations on the same
  * numbers), so blade 0's are copied: an axisymmetric rotor in axisymmetric conditions, as
- * the paper's scene, evaluates one blade instead of nb.  Any difference, however small (a
+ * the paper's scene, evaluates one blade instead of nb.  The strip loads' uniform inflow sums every
+ * blade's thrust: blade 0's point contributions are summed nb times in the order of the full sum.  Any difference, however small (a
  * Jacobian's perturbation, a cyclic input), evaluates every blade. */
 static int blades_alike(const rk_model *m, const double *u, const double *q, const double *v)
 {
     const rk_spec *p = &m->s;
-    if (!m->symmetry_on || p->nb < 2 || m->nhub || p->quasi_steady) return 0;
+    if (!m->symmetry_on || p->nb < 2 || m->nhub) return 0;
     if (u[4] != 0.0 || u[5] != 0.0) return 0;
-    if (p->pitch_stiffness && (u[10] != 0.0 || u[11] != 0.0)) return 0;
+    if ((p->pitch_stiffness || p->quasi_steady) && (u[10] != 0.0 || u[11] != 0.0)) return 0;
     size_t nbl = (size_t)m->nblade, bytes = sizeof(double) * nbl;
     for (int b = 1; b < p->nb; b++)
         if (memcmp(q + 1, q + 1 + b * nbl, bytes) || memcmp(v + 1, v + 1 + b * nbl, bytes)) return 0;
     return 1;
 }
 
-/* blade b's terms and per-blade results as blade 0's (blades_alike) */
-static void copy_blade0(rk_model *m, int b)
+/* blade b's terms and per-blade results as blade 0's (blades_alike); its mass block only if
+ * mass (solve_after_terms reads blade 0's) */
+static void copy_blade0(rk_model *m, int b, int mass)
 {
     size_t nc = (size_t)m->nc;
-    memcpy(m->Mall + b * nc * nc, m->Mall, sizeof(double) * nc * nc);
+    if (mass) memcpy(m->Mall + b * nc * nc, m->Mall, sizeof(double) * nc * nc);
     memcpy(m->Qall + b * nc, m->Qall, sizeof(double) * nc);
     m->aero[b] = m->aero[0];
     memcpy(m->kin + (size_t)b * KIN, m->kin, sizeof(double) * KIN);
@@ -1448,17 +1462,17 @@ static int all_blades_keep(rk_model *m, const double *u, const double *q, const 
     const rk_spec *p = &m->s;
     size_t Ls = (size_t)p->g * 3 * nc, Fs = (size_t)p->g * 3;
     if (m->s.has_damping && !inertial_only) damping_at(m, v[0]);
+    m->alike = blades_alike(m, u, q, v);
+    m->n_terms++;
+    m->n_alike += m->alike;
     if (p->quasi_steady && !inertial_only) {
-        for (int b = 0; b < p->nb; b++) { use_slot(m, b); blade_kin(m, b, q, v); }
+        for (int b = 0; b < (m->alike ? 1 : p->nb); b++) { use_slot(m, b); blade_kin(m, b, q, v); }
         qs_loads(m, u, q, v);
         m->pre_kin = 1;
     }
-    m->alike = !m->pre_kin && blades_alike(m, u, q, v);
-    m->n_terms++;
-    m->n_alike += m->alike;
     for (int b = 0; b < m->s.nb; b++) {
-        use_slot(m, b);
-        if (m->alike && b > 0) copy_blade0(m, b);
+        if (!(m->alike && b > 0)) use_slot(m, b);     /* alike: blade 0's slot holds every blade's */
+        if (m->alike && b > 0) copy_blade0(m, b, keep);
         else blade_one(m, b, u, q, v, m->Mall + (size_t)b * nc * nc, m->Qall + (size_t)b * nc, m->aero + b,
                        inertial_only);
         if (keep) {
@@ -1483,6 +1497,7 @@ int rk_blade_terms(rk_model *m, const double *u, const double *q, const double *
     m->failed = 0;
     int st = all_blades(m, u, q, v, inertial_only);
     int nb = m->s.nb, nc = m->nc;
+    for (int b = 1; m->alike && b < nb; b++) copy_blade0(m, b, 1);
     memcpy(M_loc, m->Mall, sizeof(double) * nb * nc * nc);
     memcpy(Q_loc, m->Qall, sizeof(double) * nb * nc);
     memcpy(aero_power, m->aero, sizeof(double) * nb);
@@ -1555,7 +1570,8 @@ static void solve_after_terms(rk_model *m, const double *u, const double *v, dou
     int nb = p->nb, nc = m->nc, nbl = m->nblade;
     double betad = v[0];
     double m_bb = p->hub_inertia, Q_beta = 0.0;
-    for (int b = 0; b < nb; b++) { m_bb += m->Mall[(size_t)b * nc * nc]; Q_beta += m->Qall[(size_t)b * nc]; }
+    size_t ms = m->alike ? 0 : (size_t)nc * nc;    /* alike: every blade's mass block is blade 0's */
+    for (int b = 0; b < nb; b++) { m_bb += m->Mall[b * ms]; Q_beta += m->Qall[(size_t)b * nc]; }
     Q_beta -= p->d_shaft * betad;
     double betadd, torque;
     double nan = NAN;
@@ -1564,7 +1580,7 @@ static void solve_after_terms(rk_model *m, const double *u, const double *v, dou
         if (nbl) {
             double s0 = 0.0, s1 = 0.0;
             for (int b = 0; b < nb; b++) {
-                const double *Mb = m->Mall + (size_t)b * nc * nc, *Qb = m->Qall + (size_t)b * nc;
+                const double *Mb = m->Mall + b * ms, *Qb = m->Qall + (size_t)b * nc;
                 double *X0 = a + 1 + b * nbl, *X1 = m->X1;
                 if (m->alike && b > 0) {   /* blade 0's solves (its X1 stashed in its Q row) */
                     memcpy(X0, a + 1, sizeof(double) * nbl);
@@ -1594,7 +1610,7 @@ static void solve_after_terms(rk_model *m, const double *u, const double *v, dou
         betadd = u[6];
         double s = 0.0;
         for (int b = 0; b < nb; b++) {
-            const double *Mb = m->Mall + (size_t)b * nc * nc, *Qb = m->Qall + (size_t)b * nc;
+            const double *Mb = m->Mall + b * ms, *Qb = m->Qall + (size_t)b * nc;
             double *ak = a + 1 + b * nbl;
             if (m->alike && b > 0) memcpy(ak, a + 1, sizeof(double) * nbl);
             else for (int i = 0; i < nbl; i++) ak[i] = Qb[1 + i] - Mb[(1 + i) * nc] * betadd;
@@ -1615,7 +1631,7 @@ static void solve_after_terms(rk_model *m, const double *u, const double *v, dou
     double bd = 0.0;
     for (int b = 0; b < nb; b++) {
         if (!(m->alike && b > 0)) bd = blade_damping_power(m, b, v);   /* alike: blade 0's */
-        const double *Mb = m->Mall + (size_t)b * nc * nc;
+        const double *Mb = m->Mall + b * ms;
         const double *ak = a + 1 + b * nbl;
         double mk = 0.0;
         for (int i = 0; i < nbl; i++) mk += Mb[(1 + i) * nc] * ak[i];
@@ -1743,7 +1759,7 @@ int rk_body_energies(rk_model *m, const double *u, const double *q, const double
     int nc = m->nc;
     m->alike = blades_alike(m, u, q, v);
     for (int b = 0; b < m->s.nb; b++) {
-        if (m->alike && b > 0) copy_blade0(m, b);
+        if (m->alike && b > 0) copy_blade0(m, b, 1);
         else blade_one(m, b, u, q, v, m->Mall + (size_t)b * nc * nc, m->Qall + (size_t)b * nc, m->aero + b, 1);
     }
     energies_after_terms(m, u, q, v, out, NULL);
@@ -2278,7 +2294,7 @@ static int ga_newton(ga_ctx *x, double t1, const double *q_n, const double *q_pr
 enum { ST_OK = 0, ST_NEWTON, ST_ERROR, ST_FAIL };
 
 /* one step; y is updated and the memory replaced on ST_OK */
-static int ga_step(ga_ctx *x, double t, double *y, double h, double *err_out, char *msg, int msglen)
+RK_HOT static int ga_step(ga_ctx *x, double t, double *y, double h, double *err_out, char *msg, int msglen)
 {
     const rk_ga_config *c = x->c;
     rk_ga_memory *mem = x->mem;
@@ -2324,7 +2340,7 @@ static int ga_step(ga_ctx *x, double t, double *y, double h, double *err_out, ch
                        a1, ab1, q1, v1, P1, &slow);
         if (ok) break;
         char tmp[256];
-        snprintf(tmp, sizeof tmp, "Newton %s", x->reason);
+        snprintf(tmp, sizeof tmp, "Newton %.240s", x->reason);
         memcpy(x->reason, tmp, sizeof tmp);
     }
     mem->scal[S_FRESH] = 0.0;
