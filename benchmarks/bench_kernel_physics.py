@@ -63,6 +63,13 @@ def make_sim(p, library=None):
         kernel._lib = saved
 
 
+def every_blade(sim):
+    """sim with the kernel's axisymmetric shortcut off (an older build has none)."""
+    if hasattr(sim.model, "blade_symmetry"):
+        sim.model.blade_symmetry = False
+    return sim
+
+
 def run(sim, inputs, step, t_end):
     """CPU seconds of the run to ``t_end``, the final state."""
     n = int(round(t_end / step))
@@ -96,6 +103,12 @@ def main(argv=None):
                 cases.append((f"paper, {fid}, prescribed 35 kN",
                               [("old kernel", lambda p=p: make_sim(p.replace(), old)),
                                ("this kernel", lambda p=p: make_sim(p.replace()))], lambda t, u=u: u, 0.01))
+                # the same without the axisymmetric shortcut (every blade evaluated: a rotor whose
+                # blades differ), so that the ratio is the code's other changes alone
+                cases.append((f"paper, {fid}, every blade evaluated",
+                              [("old kernel", lambda p=p: make_sim(p.replace(), old)),
+                               ("this kernel", lambda p=p: every_blade(make_sim(p.replace())))],
+                              lambda t, u=u: u, 0.01))
         else:
             p, inputs, step = scene_setup(scene)
             cases.append((f"{scene}, {p.fidelity}, {p.aero_model}, hub {p.hub_support}",

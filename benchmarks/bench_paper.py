@@ -12,6 +12,9 @@ side in this process; BLAS pinned to one thread.  Columns: CPU time (process tim
 the machine is shared, wall time is printed too), evaluations of the equations of
 motion and the CPU per evaluation, against the arithmetic of one evaluation
 (``eval_flops``: multiply-adds of the Gauss-point sums, counted from the kernel's loops).
+The scene's four blades stay alike, so the kernel evaluates one blade for all (rk_set_blade_symmetry);
+rows marked ``blade_symmetry=False`` ("every blade" in the chart) evaluate all four, the cost of a
+rotor whose blades differ, with the same results.
 Failures (a StepFailure: the integrator or the energy guard refused) are rows that say
 so, and crosses in the chart.
 
@@ -45,8 +48,12 @@ REF = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "paper_fe
 CHANNELS = ("phi", "theta", "beta_dot", "tip_defl_y", "tip_defl_z", "root_moment_flap", "root_moment_lag")
 
 
-def simulate(**kw):
+def simulate(blade_symmetry=True, **kw):
+    """blade_symmetry=False: the kernel evaluates every blade even when they are alike (the cost of a
+    rotor whose blades differ; the results are the same)."""
     sim = Simulator(RotorParameters(**kw))
+    if hasattr(sim.model, "blade_symmetry"):
+        sim.model.blade_symmetry = blade_symmetry
     t0, c0 = time.perf_counter(), time.process_time()
     r = run(sim, T_END, DT, keys=("tip_height",) + CHANNELS)
     return time.perf_counter() - t0, time.process_time() - c0, r, sim
@@ -56,7 +63,8 @@ def eval_flops(sim) -> int:
     """Multiply-adds of one evaluation (RotorModel.solve) as the kernel's loops do them:
     per Gauss point the H and S contractions, the L columns and a_c; per blade the mass
     block (hinge rows x all columns over 3g rows, elastic block over g rows), the forces
-    over 3g rows, the rotary and turned-inertia sums, the blade block's LU."""
+    over 3g rows, the rotary and turned-inertia sums, the blade block's LU; one blade for the
+    evaluations that found the blades alike (rk_set_blade_symmetry), all of them for the others."""
     m = sim.model
     if not hasattr(m, "n_hinge"):
         return 0          # the constrained formulation: another set of loops, not counted here
@@ -65,7 +73,11 @@ def eval_flops(sim) -> int:
     per_point = 2 * n * n + 6 * n + 3 * nc + 30 + (9 * n if m._turning else 0)
     per_blade = g * per_point + 3 * g * (nh1 * nc) + g * n * (n + 1) // 2 + 3 * g * nc \
         + (2 * (n + nh1) ** 3) // 3
-    return nb * per_blade
+    blades = nb
+    if hasattr(m, "symmetry_counts"):
+        terms, alike = m.symmetry_counts()
+        blades = (alike + nb * (terms - alike)) / max(terms, 1)
+    return int(round(blades * per_blade))
 
 
 def errors(r, ref):
@@ -87,7 +99,9 @@ def main(argv=None):
     configs = [("rigid", "generalized-alpha", 5e-3), ("rigid", "rk4", 5e-3), ("rigid", "radau-iia", 5e-3),
                ("rigid", "generalized-alpha", 5e-3, dict(backend="numpy")),
                ("modal", "generalized-alpha", 1e-2), ("modal", "generalized-alpha", 5e-3),
-               ("modal", "generalized-alpha", 2.5e-3), ("modal", "generalized-alpha", 1.5e-3),
+               ("modal", "generalized-alpha", 2.5e-3),
+               ("modal", "generalized-alpha", 2.5e-3, dict(blade_symmetry=False)),
+               ("modal", "generalized-alpha", 1.5e-3),
                ("modal", "generalized-alpha", 1.5e-3, dict(backend="numpy")),
                ("modal", "generalized-alpha", 1e-3), ("modal", "generalized-alpha", 1.5e-3, dict(rtol=1e-3)),
                ("modal", "generalized-alpha", 5e-3, dict(rtol=1e-5, atol=2e-7)),
@@ -96,7 +110,8 @@ def main(argv=None):
                ("modal", "rk4", 1e-3), ("modal", "radau", 1e-2), ("modal", "dop853", 1e-2),
                ("modal", "rk4", 2.5e-3, dict(static_correction=False, coupling_correction=False)),
                ("modal", "generalized-alpha", 5e-3, dict(static_correction=False, coupling_correction=False)),
-               ("fe", "generalized-alpha", 5e-3), ("fe", "generalized-alpha", 1e-3),
+               ("fe", "generalized-alpha", 5e-3), ("fe", "generalized-alpha", 5e-3, dict(blade_symmetry=False)),
+               ("fe", "generalized-alpha", 1e-3),
                # the paper's constrained formulation (docs/constrained.md): same motion, its cost
                ("fe", "generalized-alpha", 5e-3, dict(formulation="constrained")),
                ("fe", "generalized-alpha", 5e-3, dict(formulation="constrained", constraint_method="index3"))]
@@ -150,7 +165,10 @@ def plot(rows, path):
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     fig, ax = plt.subplots(figsize=(8.5, 6))
     label = lambda f, i, x: f + ("-light" if x.get("static_correction") is False else "") + "/" + i + \
-        (" (numpy)" if x.get("backend") == "numpy" else "")
+        (" (numpy)" if x.get("backend") == "numpy" else "") + \
+        (" (every blade)" if x.get("blade_symmetry") is False else "") + \
+        ({"constrained": " (constrained" + (", index-3)" if x.get("constraint_method") == "index3" else ")")}
+         .get(x.get("formulation"), ""))
     groups = sorted({label(f, i, x) for f, i, h, x, c, e, fl in rows})
     cmap = plt.get_cmap("tab20")
     failed_lines = []
@@ -165,8 +183,9 @@ def plot(rows, path):
                 failed_lines.append(f"x  {name}, max_step {h:g} s: {why}")
                 ax.plot([], [], marker="x", ls="none", color=cmap(k), ms=8, mew=2)
     if failed_lines:
-        ax.text(0.02, 0.02, "StepFailure (no time, no error):\n" + "\n".join(failed_lines), transform=ax.transAxes,
-                fontsize=7, va="bottom", ha="left", bbox=dict(boxstyle="round", fc="w", ec="0.6"))
+        # right, between the legend and the 1 % line: no rows there
+        ax.text(0.98, 0.47, "StepFailure (no time, no error):\n" + "\n".join(failed_lines), transform=ax.transAxes,
+                fontsize=7, va="bottom", ha="right", multialignment="left", bbox=dict(boxstyle="round", fc="w", ec="0.6"))
     ax.axhline(0.01, color="k", ls=":", lw=0.8)
     ax.axvline(T_END / 50, color="k", ls=":", lw=0.8)
     ax.set_xlabel("CPU time for the 2 s scene [s] (dotted: 50x real time)")
