@@ -123,12 +123,12 @@ def through_fmu(ref, repeats, max_step=None):
     with tempfile.TemporaryDirectory() as tmp:
         fmu = str(build_fmu.build(blades=1, out=os.path.join(tmp, "RotorBlade1.fmu"), check=False, quiet=True))
         p = kane_parameters("modal")
-        # the native FMU has its parameters baked in: Kane's (and the max_step asked for)
+        # the native FMU has Kane's parameters baked in; max_step it takes at run time
         native = None
         if shutil.which(os.environ.get("CC") or "cc"):
-            pn = p if max_step is None else p.replace(max_step=max_step)
             native = str(build_fmu.build_native(out=os.path.join(tmp, "RotorBladeNative1.fmu"), check=False,
-                                                quiet=True, params=pn))
+                                                quiet=True, params=p))
+        native_start = {} if max_step is None else {"max_step": max_step}
         defaults = {d["name"]: d["default"] for d in type(p).describe()}
         start = {k: v for k, v in p.as_dict().items() if k != "n_blades" and v != defaults[k]}
         if max_step is not None:
@@ -154,7 +154,7 @@ def through_fmu(ref, repeats, max_step=None):
 
         def native_ahead():
             return simulate_fmu(native, stop_time=KANE["t_end"], step_size=0.01, output_interval=0.01,
-                                input=table_ahead, output=["tip_defl_z"])
+                                input=table_ahead, start_values=native_start, output=["tip_defl_z"])
 
         def fmpy_derivatives():
             return fmpy_table(table9, set_input_derivatives=True)
