@@ -56,13 +56,12 @@ REF = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "kane_ref
 
 def make_reference():
     t0 = time.process_time()
-    # rho_inf 0.8: the stored reference was made at 0.9 by the fixed-step generalized-alpha of
-    # 2026-12-13; the error-controlled one at 0.9 drifts on this run (tests/test_studies.py,
-    # test_kane_numpy_analytic_drive_at_rho_0_9), at 0.8 it reproduces the stored file to 4e-6 m
-    t, tip, _ = run_kane(kane_parameters("fe", n_elements=16, integrator="generalized-alpha", rho_inf=0.8),
+    # reproduces the stored file (made 2026-12-13) to 1.2e-6 m since the Jacobian is formed again
+    # as the rotor speeds up (GeneralizedAlpha._jacobian_stale; 1.8 cm off without it)
+    t, tip, _ = run_kane(kane_parameters("fe", n_elements=16, integrator="generalized-alpha", rho_inf=0.9),
                          2.5e-3)
     os.makedirs(os.path.dirname(REF), exist_ok=True)
-    np.savez_compressed(REF, t=t, tip=tip, note="fe 16 elements, generalized-alpha rho_inf 0.8, h 2.5e-3")
+    np.savez_compressed(REF, t=t, tip=tip, note="fe 16 elements, generalized-alpha rho_inf 0.9, h 2.5e-3")
     print(f"reference written to {REF} ({time.process_time() - t0:.1f} s CPU); peak {tip.min():.5f} m "
           f"at t = {t[np.argmin(tip)]:.2f} s")
 

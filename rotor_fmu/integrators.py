@@ -310,7 +310,8 @@ class GeneralizedAlpha(Integrator):
     and ``a_{n+1} = f(t_{n+1}, q_{n+1}, v_{n+1})`` solved by modified Newton on
     ``a_{n+1}`` with the iteration matrix ``S = I - b' h^2 df/dq - g' h df/dv``
     (b' = b c, g' = g c, c = (1 - af)/(1 - am); finite-difference Jacobian, kept while
-    Newton converges fast).  ``rho_inf`` sets am = (2 rho - 1)/(rho + 1),
+    Newton converges fast and the rotor speed stays within 10 % of max(|the speed it was formed
+    at|, rate_scale): :meth:`_jacobian_stale`).  ``rho_inf`` sets am = (2 rho - 1)/(rho + 1),
     af = rho/(rho + 1), g = 1/2 + af - am, b = (g + 1/2)^2 / 4: second order,
     unconditionally stable, high-frequency dissipation set by rho_inf.  Work
     integrals: trapezoidal rule.
@@ -348,6 +349,7 @@ class GeneralizedAlpha(Integrator):
         self.lu_h = None
         self.n_jac = 0
         self._jac_fresh = False   # computed at the start of the current step
+        self._jac_speed = math.nan   # the rotor speed the Jacobian was formed at (nan: not known)
 
     # ------------------------------------------------------------------ memory
     def reset(self, t, y):
@@ -367,16 +369,19 @@ class GeneralizedAlpha(Integrator):
         if self.jac is not None:
             mem["f_q"], mem["f_v"] = self.jac[0].copy(), self.jac[1].copy()
             mem["lu_h"] = np.array(self.lu_h)
+            mem["jac_speed"] = np.array(self._jac_speed)
         return mem
 
     def set_memory(self, memory):
         memory = dict(memory)
         f_q, f_v = memory.pop("f_q", None), memory.pop("f_v", None)
         lu_h = memory.pop("lu_h", None)
+        jac_speed = memory.pop("jac_speed", None)
         self.memory = {k: np.array(v) for k, v in memory.items()} if memory else None
         if f_q is not None:
             self.jac = (np.array(f_q), np.array(f_v))
             self._factor(float(lu_h))
+            self._jac_speed = float(jac_speed) if jac_speed is not None else math.nan
         else:
             self.jac = self.lu = self.lu_h = None
         self._jac_fresh = False
@@ -389,6 +394,20 @@ class GeneralizedAlpha(Integrator):
         self.jac = colored_jacobian(self, t, q, v, a)
         self.n_jac += 1
         self._jac_fresh = True
+        self._jac_speed = float(v[0])
+
+    #: the Jacobian is formed again once the rotor speed has moved by this share of
+    #: max(|speed it was formed at|, rate_scale)
+    JACOBIAN_SPEED_CHANGE = 0.1
+
+    def _jacobian_stale(self, speed):
+        """Whether the Jacobian was formed at another rotor speed.  The iteration matrix of a blade
+        depends on the speed (centrifugal stiffening ~ Omega^2, gyroscopic terms ~ Omega): one formed
+        at rest contracts poorly on the spun-up blade, and the iterates Newton accepts then carry
+        errors that add up over the steps (a torque-driven spin-up of the 12-element blade at
+        rho_inf 0.9: 2.7 % off, the energy balance within 0.2 %).  A speed that is not known (nan:
+        a Jacobian set from outside without it) is never stale."""
+        return abs(speed - self._jac_speed) > self.JACOBIAN_SPEED_CHANGE * max(abs(self._jac_speed), self.rate_scale)
 
     def _factor(self, h):
         c = (1 - self.af) / (1 - self.am)
@@ -465,6 +484,8 @@ class GeneralizedAlpha(Integrator):
         # predictor: the acceleration extrapolated over the last step
         a_guess = a_n + (h / h_prev) * (a_n - mem["a_prev"]) if h_prev > 0 else a_n
         result = None
+        if self.jac is not None and self._jacobian_stale(float(v[0])):
+            self.jac = None
         for attempt in range(2):
             if self.jac is None or (attempt == 1 and not self._jac_fresh):
                 self._jacobian(t, q, v)

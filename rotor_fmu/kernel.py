@@ -18,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import logging
+import math
 from pathlib import Path
 
 import numpy as np
@@ -459,14 +460,14 @@ class CompiledGeneralizedAlpha(_integ.GeneralizedAlpha):
         n, npw = self.n_q, system.n_work
         # the whole memory in one block, so that saving it for the undo of a failed step is
         # one copy (save_memory); the LU factors are scratch, rebuilt from f_q, f_v, lu_h
-        sizes = (n, n, npw, n, 6, n * n, n * n)
+        sizes = (n, n, npw, n, 7, n * n, n * n)
         self._block = np.zeros(sum(sizes))
         parts, start = [], 0
         for size in sizes:
             parts.append(self._block[start:start + size])
             start += size
         self._mem_a, self._mem_ab, self._mem_P, self._mem_ap, self._scal = parts[:5]
-        # scal: h_prev, h_next, lu_h, jac_valid, jac_fresh, lu_valid
+        # scal: h_prev, h_next, lu_h, jac_valid, jac_fresh, lu_valid, jac_speed (rotor_kernel.h)
         self._f_q, self._f_v = parts[5].reshape(n, n), parts[6].reshape(n, n)
         self._lu = np.zeros((n, n))
         self._y_work = np.empty(2 * n + npw)
@@ -532,6 +533,16 @@ class CompiledGeneralizedAlpha(_integ.GeneralizedAlpha):
             self._counters[2] = value
 
     @property
+    def _jac_speed(self):
+        """The rotor speed the kernel's Jacobian was formed at (scal[6]; nan: not known)."""
+        return float(self._scal[6]) if hasattr(self, "_scal") else math.nan
+
+    @_jac_speed.setter
+    def _jac_speed(self, value):
+        if hasattr(self, "_scal"):
+            self._scal[6] = value
+
+    @property
     def n_jac(self):
         return int(self._counters[3]) if hasattr(self, "_counters") else 0
 
@@ -590,12 +601,14 @@ class CompiledGeneralizedAlpha(_integ.GeneralizedAlpha):
         if self._scal[3]:
             mem["f_q"], mem["f_v"] = self._f_q.copy(), self._f_v.copy()
             mem["lu_h"] = np.array(self._scal[2])
+            mem["jac_speed"] = np.array(self._scal[6])
         return mem
 
     def set_memory(self, memory):
         memory = dict(memory)
         f_q, f_v = memory.pop("f_q", None), memory.pop("f_v", None)
         lu_h = memory.pop("lu_h", None)
+        jac_speed = memory.pop("jac_speed", None)
         if memory:
             self._mem_a[:] = memory["a"]
             self._mem_ab[:] = memory["ab"]
@@ -612,6 +625,7 @@ class CompiledGeneralizedAlpha(_integ.GeneralizedAlpha):
             self._scal[2] = float(lu_h)
             self._scal[3] = 1.0
             self._scal[5] = 0.0        # factorised at the next advance
+            self._scal[6] = float(jac_speed) if jac_speed is not None else math.nan
         else:
             self._scal[3] = 0.0
             self._scal[5] = 0.0

@@ -1,4 +1,5 @@
 """Integrators: convergence order, error control, Newton that converges or fails, one interface."""
+import math
 import numpy as np
 import pytest
 
@@ -150,3 +151,52 @@ def test_explicit_method_on_a_stiff_blade_stops_at_its_step_budget(monkeypatch):
     with pytest.raises(StepFailure, match=r"DOP853: 50 steps in the interval \[0, 0.01\] s without reaching its end"):
         sim.do_step(0.01)
     assert sim.t == t0 and np.array_equal(sim.y, y0)
+
+
+def test_jacobian_formed_again_as_the_rotor_speeds_up():
+    """A torque-driven spin-up (constant input: no memory restarts) of the 12-element blade at
+    rho_inf 0.9.  With the run's one Jacobian, formed at rest, Newton's accepted iterates carried
+    errors that added up: 2.7 % of the peak tip deflection off a tight run after 12 s, with 1067
+    rejected steps and every energy balance within 0.2 % (no guard saw it).  The Jacobian is now
+    formed again once the speed has moved by 10 % of max(|its speed|, rate_scale)."""
+    from rotor_fmu.rotor import Inputs
+    from rotor_fmu.scenarios import kane_parameters
+    from rotor_fmu.simulation import Simulator
+
+    def spin_up(**kw):
+        p = kane_parameters("fe", n_elements=12, integrator="generalized-alpha", drive="torque", rho_inf=0.9, **kw)
+        sim = Simulator(p)
+        sim.inputs = Inputs(shaft_torque=4.0e5)      # 0 to 4.8 rad/s in 12 s
+        tip = []
+        for _ in range(1200):
+            sim.do_step(0.01)
+            tip.append(float(np.ravel(sim.outputs()["tip_defl_z"])[0]))
+        return np.array(tip), sim
+
+    ref, _ = spin_up(max_step=1e-3, rtol=1e-7, atol=1e-9)
+    tip, sim = spin_up(max_step=2.5e-3)
+    assert np.max(np.abs(tip - ref)) < 0.005 * np.max(np.abs(ref))          # 0.14 % (it was 2.7 %)
+    assert sim.integrator.n_jac > 1 and sim.integrator.n_rejected == 0
+    # held at constant speed, the paper's rotor keeps its one Jacobian (speed within 0.5 %)
+    paper = Simulator()
+    for _ in range(50):
+        paper.do_step(0.01)
+    assert paper.integrator.n_jac == 1
+
+
+def test_jacobian_speed_travels_with_the_memory():
+    """get_memory / set_memory carry the speed the Jacobian was formed at, on both integrators; a
+    memory without it (older callers) never calls its Jacobian stale."""
+    from rotor_fmu.simulation import Simulator
+    for backend in ("compiled", "numpy"):
+        sim = Simulator(RotorParameters(backend=backend))
+        sim.do_step(0.01)
+        mem = sim.integrator.get_memory()
+        assert float(mem["jac_speed"]) == pytest.approx(36.63, rel=0.01)
+        other = Simulator(RotorParameters(backend=backend))
+        other.integrator.set_memory(mem)
+        assert float(other.integrator.get_memory()["jac_speed"]) == float(mem["jac_speed"])
+        del mem["jac_speed"]
+        other.integrator.set_memory(mem)
+        assert math.isnan(float(other.integrator.get_memory()["jac_speed"]))
+        assert not other.integrator._jacobian_stale(1e6)

@@ -27,13 +27,10 @@ def test_kane_fe_mesh_and_step_convergence():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="known defect (2026-12-25): generalized-alpha with error control at "
-                   "rho_inf 0.9 on the 12-element FE blade, with Kane's acceleration evaluated inside every step "
-                   "(run_kane, numpy model), drifts 1.7 cm off the reference with its energy balance within 0.2 %: "
-                   "Newton's accepted iterates with the run's one Jacobian, taken at rest (a fresh Jacobian every "
-                   "50 steps: 3.9e-6 m; newton_kappa 1e-4: 2.0e-5 m); the Simulator's path restarts the memory at "
-                   "every input change and converges (docs/performance.md, Kane spin-up)")
 def test_kane_numpy_analytic_drive_at_rho_0_9():
+    """The same run on the numpy model with Kane's acceleration evaluated inside every step (run_kane,
+    no memory restarts): with the Jacobian of the run formed once, at rest, it drifted 1.7 cm (failing
+    from 2026-12-13 to 2026-12-25); formed again as the rotor speeds up, it converges."""
     ref = np.load(REF)
     t, tip, _ = run_kane(kane_parameters("fe", n_elements=12, integrator="generalized-alpha", rho_inf=0.9), 5e-3)
     assert np.max(np.abs(tip - np.interp(t, ref["t"], ref["tip"]))) < 2e-5

@@ -2051,7 +2051,7 @@ typedef struct {
     char reason[256];
 } ga_ctx;
 
-enum { S_HPREV = 0, S_HNEXT, S_LUH, S_JAC, S_FRESH, S_LUOK };
+enum { S_HPREV = 0, S_HNEXT, S_LUH, S_JAC, S_FRESH, S_LUOK, S_JSPEED, S_N };
 
 /* The iteration matrix of the grouped Jacobian (rk_colored_jacobian, RotorModel.jacobian_owner):
  * a blade's perturbation is credited to its own blade's rows only, so with the hub coordinates
@@ -2293,6 +2293,15 @@ static int ga_newton(ga_ctx *x, double t1, const double *q_n, const double *q_pr
 
 enum { ST_OK = 0, ST_NEWTON, ST_ERROR, ST_FAIL };
 
+/* GeneralizedAlpha._jacobian_stale: the Jacobian was formed at a rotor speed more than 10 % of
+ * max(|that speed|, rate_scale) away from this one (the iteration matrix of a blade formed at rest
+ * contracts poorly on the spun-up blade, and the iterates Newton accepts then carry errors that add
+ * up); a speed not known (NaN) is never stale */
+static int ga_jacobian_stale(const rk_ga_config *c, double jac_speed, double speed)
+{
+    return fabs(speed - jac_speed) > 0.1 * fmax(fabs(jac_speed), c->rate_scale);
+}
+
 /* one step; y is updated and the memory replaced on ST_OK */
 RK_HOT static int ga_step(ga_ctx *x, double t, double *y, double h, double *err_out, char *msg, int msglen)
 {
@@ -2313,6 +2322,7 @@ RK_HOT static int ga_step(ga_ctx *x, double t, double *y, double h, double *err_
     for (int i = 0; i < n; i++)
         a_guess[i] = h_prev > 0 ? a_n[i] + (h / h_prev) * (a_n[i] - mem->a_prev[i]) : a_n[i];
     int ok = 0, slow = 0;
+    if (mem->scal[S_JAC] != 0.0 && ga_jacobian_stale(c, mem->scal[S_JSPEED], v[0])) mem->scal[S_JAC] = 0.0;
     for (int attempt = 0; attempt < 2; attempt++) {
         if (mem->scal[S_JAC] == 0.0 || (attempt == 1 && mem->scal[S_FRESH] == 0.0)) {
             /* _jacobian */
@@ -2330,6 +2340,7 @@ RK_HOT static int ga_step(ga_ctx *x, double t, double *y, double h, double *err_
             mem->counters[3]++;
             mem->scal[S_JAC] = JAC_UNKNOWN;   /* its pattern is found at the next factorisation */
             mem->scal[S_FRESH] = 1.0;
+            mem->scal[S_JSPEED] = v[0];
             ga_factor(x, h);
         } else if (attempt == 1) {
             break;

@@ -15,7 +15,7 @@
 #define RK_FAIL 1      /* a step failure: the message says why */
 #define RK_ERROR 2     /* bad arguments / out of memory */
 
-#define RK_VERSION 3
+#define RK_VERSION 4
 
 /* The model: sizes, flags, scalars and the blade basis at the Gauss points (row-major,
  * the numpy layouts of rotor_fmu.basis.BladeBasis).  rk_new copies every array. */
@@ -103,7 +103,8 @@ typedef struct {
 
 /* memory, owned by the caller (numpy arrays):
  * vec: a, ab, powers(np), a_prev  -> nq + nq + np + nq
- * scal: [h_prev, h_next, lu_h, jac_valid, jac_fresh, lu_valid]
+ * scal: [h_prev, h_next, lu_h, jac_valid, jac_fresh, lu_valid, jac_speed] (jac_speed: the rotor speed
+ *   the Jacobian was formed at, NaN if not known; jac_valid: 0 none, 1 fresh, 2-4 its pattern)
  * f_q, f_v, lu: (nq, nq); piv: (nq) int32
  * counters: [n_eval, n_steps, n_rejected, n_jac] */
 typedef struct {

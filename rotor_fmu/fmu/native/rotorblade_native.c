@@ -271,7 +271,7 @@ static size_t off_ab(const Instance *i) { return off_a(i) + (size_t)i->nq; }
 static size_t off_pow(const Instance *i) { return off_ab(i) + (size_t)i->nq; }
 static size_t off_aprev(const Instance *i) { return off_pow(i) + (size_t)i->npow; }
 static size_t off_scal(const Instance *i) { return off_aprev(i) + (size_t)i->nq; }
-static size_t off_fq(const Instance *i) { return off_scal(i) + 6; }
+static size_t off_fq(const Instance *i) { return off_scal(i) + 7; }   /* scal: rotor_kernel.h */
 static size_t off_fv(const Instance *i) { return off_fq(i) + (size_t)i->nq * (size_t)i->nq; }
 static size_t off_lu(const Instance *i) { return off_fv(i) + (size_t)i->nq * (size_t)i->nq; }
 static size_t doubles_of(const Instance *i) { return off_lu(i) + (size_t)i->nq * (size_t)i->nq; }
