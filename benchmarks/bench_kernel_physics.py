@@ -42,13 +42,13 @@ from rotor_fmu.simulation import Simulator, paper_inputs  # noqa: E402
 
 
 def scene_setup(name):
-    """(RotorParameters, inputs(t) -> Inputs, communication step) of a scene file."""
+    """(RotorParameters, inputs(t) -> Inputs, communication step, stop time) of a scene file."""
     scene = load_scene(os.path.join(ROOT, "scenarios", f"{name}.toml"))
     signals = scene.inputs
 
     def inputs(t):
         return Inputs(**{k: float(s.value(t)) for k, s in signals.items() if hasattr(Inputs, k)})
-    return scene.rotor, inputs, scene.step
+    return scene.rotor, inputs, scene.step, scene.stop_time
 
 
 def make_sim(p, library=None):
@@ -110,7 +110,7 @@ def main(argv=None):
                                ("this kernel", lambda p=p: every_blade(make_sim(p.replace())))],
                               lambda t, u=u: u, 0.01))
         else:
-            p, inputs, step = scene_setup(scene)
+            p, inputs, step, _ = scene_setup(scene)
             cases.append((f"{scene}, {p.fidelity}, {p.aero_model}, hub {p.hub_support}",
                           [("numpy", lambda p=p: make_sim(p.replace(backend="numpy"))),
                            ("compiled", lambda p=p: make_sim(p.replace(backend="compiled")))], inputs, step))

@@ -31,22 +31,11 @@ import numpy as np  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, ROOT)
+from bench_kernel_physics import scene_setup  # noqa: E402  (this directory)
 from rotor_fmu import kernel  # noqa: E402
-from rotor_fmu.rotor import Inputs  # noqa: E402
-from rotor_fmu.scene import load_scene  # noqa: E402
 from rotor_fmu.simulation import Simulator  # noqa: E402
 
 SCENES = "paper,hover,spinup,startup,governor,gust,forward-flight,hover-aero,ground-resonance"
-
-
-def scene_setup(name):
-    """(RotorParameters, inputs(t) -> Inputs, communication step) of a scene file."""
-    scene = load_scene(os.path.join(ROOT, "scenarios", f"{name}.toml"))
-    signals = scene.inputs
-
-    def inputs(t):
-        return Inputs(**{k: float(s.value(t)) for k, s in signals.items() if hasattr(Inputs, k)})
-    return scene.rotor, inputs, scene.step, scene.stop_time
 
 
 def run(p, inputs, step, t_end, symmetry):

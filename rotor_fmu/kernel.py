@@ -258,6 +258,8 @@ class CompiledRotorModel(RotorModel):
         if not handle:
             raise RuntimeError("rk_new failed (out of memory or bad sizes)")
         self._handle = ctypes.c_void_p(handle)
+        # rk_new turns the axisymmetric shortcut on (an older build has none); only the setter changes it
+        self._blade_symmetry = hasattr(lib, "rk_set_blade_symmetry")
         npow = lib.rk_npow(self._handle) if hasattr(lib, "rk_npow") else 2 + self.n_blades
         if npow != self.n_work or lib.rk_nq(self._handle) != self.n_q:
             raise RuntimeError("compiled kernel and numpy model disagree on the state's layout (rebuild the kernel)")
@@ -291,12 +293,7 @@ class CompiledRotorModel(RotorModel):
         """Whether the kernel evaluates one blade for all when the blades are alike (rk_set_blade_symmetry:
         every blade's coordinates and rates equal bit for bit, no cyclic input, no elastic hub, no
         strip loads).  On by default; the results are the same either way, only the time differs."""
-        lib = self._lib
-        if not hasattr(lib, "rk_set_blade_symmetry"):
-            return False
-        was = lib.rk_set_blade_symmetry(self._handle, 1)
-        lib.rk_set_blade_symmetry(self._handle, was)
-        return bool(was)
+        return self._blade_symmetry
 
     @blade_symmetry.setter
     def blade_symmetry(self, on: bool) -> None:
@@ -305,6 +302,7 @@ class CompiledRotorModel(RotorModel):
                 raise RuntimeError("this kernel build has no rk_set_blade_symmetry (rebuild the kernel)")
             return
         self._lib.rk_set_blade_symmetry(self._handle, 1 if on else 0)
+        self._blade_symmetry = bool(on)
 
     def symmetry_counts(self) -> tuple[int, int]:
         """(evaluations of the blades' terms, of which with the blades alike) since this model was made."""

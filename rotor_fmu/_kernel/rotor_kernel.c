@@ -1425,8 +1425,9 @@ RK_HOT RK_NOINLINE static void blade_one(rk_model *m, int b, const double *u, co
  * and rates are equal bit for bit have equal terms bit for bit (the same operations on the same
  * numbers), so blade 0's are copied: an axisymmetric rotor in axisymmetric conditions, as
  * the paper's scene, evaluates one blade instead of nb.  The strip loads' uniform inflow sums every
- * blade's thrust: blade 0's point contributions are summed nb times in the order of the full sum.  Any difference, however small (a
- * Jacobian's perturbation, a cyclic input), evaluates every blade. */
+ * blade's thrust: blade 0's point contributions are summed nb times in the order of the full sum.
+ * Any difference, however small (one blade disturbed, a cyclic input), evaluates every blade; the
+ * grouped Jacobian perturbs a coordinate on every blade at once and stays alike. */
 static int blades_alike(const rk_model *m, const double *u, const double *q, const double *v)
 {
     const rk_spec *p = &m->s;
@@ -1471,10 +1472,13 @@ static int all_blades_keep(rk_model *m, const double *u, const double *q, const 
         m->pre_kin = 1;
     }
     for (int b = 0; b < m->s.nb; b++) {
-        if (!(m->alike && b > 0)) use_slot(m, b);     /* alike: blade 0's slot holds every blade's */
-        if (m->alike && b > 0) copy_blade0(m, b, keep);
-        else blade_one(m, b, u, q, v, m->Mall + (size_t)b * nc * nc, m->Qall + (size_t)b * nc, m->aero + b,
-                       inertial_only);
+        if (m->alike && b > 0) {
+            copy_blade0(m, b, keep);                     /* blade 0's slot holds every blade's */
+        } else {
+            use_slot(m, b);
+            blade_one(m, b, u, q, v, m->Mall + (size_t)b * nc * nc, m->Qall + (size_t)b * nc, m->aero + b,
+                      inertial_only);
+        }
         if (keep) {
             memcpy(m->Lall + b * Ls, m->L, sizeof(double) * Ls);
             memcpy(m->Fall + b * Fs, m->F, sizeof(double) * Fs);
@@ -1497,7 +1501,7 @@ int rk_blade_terms(rk_model *m, const double *u, const double *q, const double *
     m->failed = 0;
     int st = all_blades(m, u, q, v, inertial_only);
     int nb = m->s.nb, nc = m->nc;
-    for (int b = 1; m->alike && b < nb; b++) copy_blade0(m, b, 1);
+    for (int b = 1; m->alike && b < nb; b++) copy_blade0(m, b, 1);   /* the mass blocks too */
     memcpy(M_loc, m->Mall, sizeof(double) * nb * nc * nc);
     memcpy(Q_loc, m->Qall, sizeof(double) * nb * nc);
     memcpy(aero_power, m->aero, sizeof(double) * nb);
@@ -1754,14 +1758,10 @@ static void energies_after_terms(rk_model *m, const double *u, const double *q, 
 int rk_body_energies(rk_model *m, const double *u, const double *q, const double *v, double *out)
 {
     if (!m) return RK_ERROR;
-    /* the mass blocks only: inertial terms (the forces are not needed) */
-    if (m->s.has_damping) damping_at(m, v[0]);
-    int nc = m->nc;
-    m->alike = blades_alike(m, u, q, v);
-    for (int b = 0; b < m->s.nb; b++) {
-        if (m->alike && b > 0) copy_blade0(m, b, 1);
-        else blade_one(m, b, u, q, v, m->Mall + (size_t)b * nc * nc, m->Qall + (size_t)b * nc, m->aero + b, 1);
-    }
+    /* the mass blocks only: inertial terms (the forces are not needed); every blade's, which
+     * energies_after_terms reads */
+    all_blades_keep(m, u, q, v, 1, 0);
+    for (int b = 1; m->alike && b < m->s.nb; b++) copy_blade0(m, b, 1);
     energies_after_terms(m, u, q, v, out, NULL);
     return RK_OK;
 }
@@ -2051,7 +2051,7 @@ typedef struct {
     char reason[256];
 } ga_ctx;
 
-enum { S_HPREV = 0, S_HNEXT, S_LUH, S_JAC, S_FRESH, S_LUOK, S_JSPEED, S_N };
+enum { S_HPREV = 0, S_HNEXT, S_LUH, S_JAC, S_FRESH, S_LUOK, S_JSPEED };
 
 /* The iteration matrix of the grouped Jacobian (rk_colored_jacobian, RotorModel.jacobian_owner):
  * a blade's perturbation is credited to its own blade's rows only, so with the hub coordinates
@@ -2127,16 +2127,17 @@ static void ga_block_factor(const rk_model *m, double *S, int32_t *piv, int alik
     for (int k = 0; k < nb; k++) {
         int o = 1 + k * nbl;
         if (alike && k > 0) {    /* blade 0's factors and pivots */
-            for (int i = 0; i < nbl; i++)
+            for (int i = 0; i < nbl; i++) {
                 memcpy(S + (size_t)(o + i) * nq + o, S + (size_t)(1 + i) * nq + 1, sizeof(double) * nbl);
-            for (int i = 0; i < nbl; i++) piv[o + i] = piv[1 + i];
+                piv[o + i] = piv[1 + i];
+            }
         } else {
             lu_factor_ld(S + (size_t)o * nq + o, nq, piv + o, nbl);
         }
     }
 }
 
-/* alike: the blade blocks are copies of blade 0's (ga_block_factor returned 1), so a blade whose
+/* alike: the blade blocks are copies of blade 0's (ga_block_factor with alike), so a blade whose
  * right-hand side equals blade 0's has blade 0's solution */
 static void ga_block_solve(const rk_model *m, const double *S, const int32_t *piv, double *x, int alike)
 {
@@ -2322,9 +2323,9 @@ RK_HOT static int ga_step(ga_ctx *x, double t, double *y, double h, double *err_
     for (int i = 0; i < n; i++)
         a_guess[i] = h_prev > 0 ? a_n[i] + (h / h_prev) * (a_n[i] - mem->a_prev[i]) : a_n[i];
     int ok = 0, slow = 0;
-    if (mem->scal[S_JAC] != 0.0 && ga_jacobian_stale(c, mem->scal[S_JSPEED], v[0])) mem->scal[S_JAC] = 0.0;
+    if (mem->scal[S_JAC] != JAC_NONE && ga_jacobian_stale(c, mem->scal[S_JSPEED], v[0])) mem->scal[S_JAC] = JAC_NONE;
     for (int attempt = 0; attempt < 2; attempt++) {
-        if (mem->scal[S_JAC] == 0.0 || (attempt == 1 && mem->scal[S_FRESH] == 0.0)) {
+        if (mem->scal[S_JAC] == JAC_NONE || (attempt == 1 && mem->scal[S_FRESH] == 0.0)) {
             /* _jacobian */
             double *a0 = est, *P0 = P1;
             solve_count(x->m, t, x->u, q, v, a0, P0, mem->counters);
@@ -2382,7 +2383,7 @@ RK_HOT static int ga_step(ga_ctx *x, double t, double *y, double h, double *err_
     memcpy(q, q1, sizeof(double) * n);
     memcpy(v, v1, sizeof(double) * n);
     memcpy(W, Wn, sizeof(double) * np);
-    if (slow) mem->scal[S_JAC] = 0.0;
+    if (slow) mem->scal[S_JAC] = JAC_NONE;
     memcpy(mem->a_prev, a_n, sizeof(double) * n);
     memcpy(mem->a, a1, sizeof(double) * n);
     memcpy(mem->ab, ab1, sizeof(double) * n);
@@ -2418,7 +2419,7 @@ int rk_ga_advance(rk_model *m, const rk_ga_config *c, const double *u, double t,
     memcpy(save + 3 * n, mem->powers, sizeof(double) * np);
     double sv_hprev = mem->scal[S_HPREV], sv_hnext = mem->scal[S_HNEXT];
     (void)ysave;
-    if (mem->scal[S_JAC] != 0.0 && mem->scal[S_LUOK] == 0.0) ga_factor(&x, mem->scal[S_LUH]);
+    if (mem->scal[S_JAC] != JAC_NONE && mem->scal[S_LUOK] == 0.0) ga_factor(&x, mem->scal[S_LUH]);
     double t_end = t + h;
     int halvings = 0, rejections = 0, status = RK_OK;
     double h_try = fmin(mem->scal[S_HNEXT], c->max_step);
