@@ -163,19 +163,25 @@ def test_jacobian_formed_again_as_the_rotor_speeds_up():
     from rotor_fmu.scenarios import kane_parameters
     from rotor_fmu.simulation import Simulator
 
+    keys = ("tip_defl_z", "root_moment_lag", "beta_dot")
+
     def spin_up(**kw):
         p = kane_parameters("fe", n_elements=12, integrator="generalized-alpha", drive="torque", rho_inf=0.9, **kw)
         sim = Simulator(p)
         sim.inputs = Inputs(shaft_torque=4.0e5)      # 0 to 4.8 rad/s in 12 s
-        tip = []
+        out = []
         for _ in range(1200):
             sim.do_step(0.01)
-            tip.append(float(np.ravel(sim.outputs()["tip_defl_z"])[0]))
-        return np.array(tip), sim
+            o = sim.outputs()
+            out.append([float(np.ravel(o[k])[0]) for k in keys])
+        return np.array(out), sim
 
     ref, _ = spin_up(max_step=1e-3, rtol=1e-7, atol=1e-9)
-    tip, sim = spin_up(max_step=2.5e-3)
-    assert np.max(np.abs(tip - ref)) < 0.005 * np.max(np.abs(ref))          # 0.14 % (it was 2.7 %)
+    run, sim = spin_up(max_step=2.5e-3)
+    rel = np.max(np.abs(run - ref), axis=0) / np.max(np.abs(ref), axis=0)
+    assert rel[0] < 0.005         # the tip's lag deflection: 0.14 % (it was 2.7 %)
+    assert rel[1] < 0.02          # the lag root moment: 0.87 %
+    assert rel[2] < 1e-6          # the rotor speed: 4.5e-8
     assert sim.integrator.n_jac > 1 and sim.integrator.n_rejected == 0
     # held at constant speed, the paper's rotor keeps its one Jacobian (speed within 0.5 %)
     paper = Simulator()
