@@ -409,6 +409,16 @@ class GeneralizedAlpha(Integrator):
         a Jacobian set from outside without it) is never stale."""
         return abs(speed - self._jac_speed) > self.JACOBIAN_SPEED_CHANGE * max(abs(self._jac_speed), self.rate_scale)
 
+    #: the iteration matrix is factorised again for a step that differs from its own by more than this
+    #: (relative): the equal sub-steps of a communication step, remaining / k, differ in their last bits
+    STEP_CHANGE = 1e-9
+
+    def _step_changed(self, h):
+        """Whether ``h`` needs a new factorisation of S (formed with ``lu_h``).  S at h (1 + 1e-9) is
+        the same iteration matrix for Newton's purposes; without the tolerance 4 of 5 factorisations
+        of the paper scene were for sub-steps equal but for their last bits."""
+        return not abs(h - self.lu_h) <= self.STEP_CHANGE * h
+
     def _factor(self, h):
         c = (1 - self.af) / (1 - self.am)
         f_q, f_v = self.jac
@@ -492,7 +502,7 @@ class GeneralizedAlpha(Integrator):
                 self._factor(h)
             elif attempt == 1:
                 break                     # a fresh iteration matrix failed too: shorten the step
-            elif self.lu_h != h:
+            elif self._step_changed(h):
                 self._factor(h)
             result, reason = self._newton(t1, q, q_pred, v_pred, a_n, ab_n, h,
                                           a_guess if attempt == 0 else a_n)

@@ -35,6 +35,15 @@ __asm__(".symver pow,pow@GLIBC_2.2.5");
 #else
 #define RK_HOT
 #endif
+/* The sums over the Gauss points as fused multiply-adds where the CPU has them (the x86-64-v3 clone:
+ * one rounding instead of two, 1.11x fewer instructions on the paper scene).  Contracted in these
+ * functions only, which are never inlined, so that the decisions are the function's own and every
+ * build of the kernel (the Python extension, the native FMU) computes the same numbers. */
+#if defined(__GNUC__) && !defined(__clang__)
+#define RK_CONTRACT __attribute__((optimize("fp-contract=fast"), noinline))
+#else
+#define RK_CONTRACT
+#endif
 
 /* ------------------------------------------------------------------ the model */
 /* four doubles as one value (GCC vector extension: AVX registers in the x86-64-v3 clone, pairs
@@ -443,6 +452,22 @@ static inline __attribute__((always_inline)) double dotn(const double *restrict 
     return x;
 }
 
+/* out[k] = a . b_k over n entries for the four rows b_k = b + k stride */
+static inline __attribute__((always_inline)) void dotn4(const double *restrict a, const double *restrict b,
+                                                        size_t stride, int n, double *out)
+{
+    const double *b0 = b, *b1 = b + stride, *b2 = b1 + stride, *b3 = b2 + stride;
+    v4d z = {0, 0, 0, 0}, s0 = z, s1 = z, s2 = z, s3 = z;
+    int r = 0;
+    for (; r + 4 <= n; r += 4) {
+        v4d x = load4(a + r);
+        s0 += x * load4(b0 + r); s1 += x * load4(b1 + r); s2 += x * load4(b2 + r); s3 += x * load4(b3 + r);
+    }
+    double t0 = hsum4(s0), t1 = hsum4(s1), t2 = hsum4(s2), t3 = hsum4(s3);
+    for (; r < n; r++) { t0 += a[r] * b0[r]; t1 += a[r] * b1[r]; t2 += a[r] * b2[r]; t3 += a[r] * b3[r]; }
+    out[0] = t0; out[1] = t1; out[2] = t2; out[3] = t3;
+}
+
 /* a0.b0 + a1.b1 + a2.b2 over n entries */
 static inline __attribute__((always_inline)) double dot3n(const double *restrict a0, const double *restrict b0,
                                                           const double *restrict a1, const double *restrict b1,
@@ -611,7 +636,7 @@ static inline __attribute__((always_inline)) void combine2(const double *restric
         }                                                                                            \
     } while (0)
 
-RK_HOT static void point_kinematics(rk_model *m, const double *kn, double betad, const double *eta, const double *etad)
+RK_HOT RK_CONTRACT static void point_kinematics(rk_model *m, const double *kn, double betad, const double *eta, const double *etad)
 {
     const rk_spec *p = &m->s;
     int g = p->g, n = p->n, nc = m->nc, nh1 = m->nh1;
@@ -691,20 +716,18 @@ static void turn_linear(const double *J, const double *m1, double *out)
 }
 static void turn_quadratic(const double *J, const double *M2, double *out)
 {
-    /* XJX_ij = sum_k J_k eps_kmi eps_knj M2_mn ; with X = [theta x] it is sum_g w (X^T J X) */
-    static const int e[3][3][3] = {{{0, 0, 0}, {0, 0, 1}, {0, -1, 0}},
-                                   {{0, 0, -1}, {0, 0, 0}, {1, 0, 0}},
-                                   {{0, 1, 0}, {-1, 0, 0}, {0, 0, 0}}};
+    /* XJX_ij = sum_k J_k eps_kmi eps_knj M2_mn ; with X = [theta x] it is sum_g w (X^T J X).  The
+     * nonzero terms of the sum, in its order (k, m, n); 0.0 + as the sum started from zero */
+    out[0] = (0.0 + J[1] * M2[8]) + J[2] * M2[4];
+    out[1] = 0.0 + -(J[2] * M2[3]);
+    out[2] = 0.0 + -(J[1] * M2[6]);
+    out[3] = 0.0 + -(J[2] * M2[1]);
+    out[4] = (0.0 + J[0] * M2[8]) + J[2] * M2[0];
+    out[5] = 0.0 + -(J[0] * M2[7]);
+    out[6] = 0.0 + -(J[1] * M2[2]);
+    out[7] = 0.0 + -(J[0] * M2[5]);
+    out[8] = (0.0 + J[0] * M2[4]) + J[1] * M2[0];
     double tr = M2[0] + M2[4] + M2[8];
-    for (int i = 0; i < 3; i++)
-        for (int j = 0; j < 3; j++) {
-            double x = 0.0;
-            for (int k = 0; k < 3; k++)
-                for (int mm = 0; mm < 3; mm++)
-                    for (int nn = 0; nn < 3; nn++)
-                        if (e[k][mm][i] && e[k][nn][j]) x += J[k] * e[k][mm][i] * e[k][nn][j] * M2[3 * mm + nn];
-            out[3 * i + j] = x;
-        }
     double XXJ[9];
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++) XXJ[3 * i + j] = ((i == j ? tr : 0.0) - M2[3 * i + j]) * J[j];
@@ -718,7 +741,7 @@ static void matvec3(const double *A, const double *x, double *o)
 }
 
 /* rotary inertia of one blade (RotorModel._rotary): adds into M (nc, nc) and Q (nc) */
-RK_HOT static void rotary(rk_model *m, int b, const double *kn, double betad, const double *eta, const double *etad,
+RK_HOT RK_CONTRACT static void rotary(rk_model *m, int b, const double *kn, double betad, const double *eta, const double *etad,
                    double *M, double *Q)
 {
     const rk_spec *p = &m->s;
@@ -1128,6 +1151,7 @@ static void small_solve(double *A, double *r, int k)
 
 RK_HOT static int block_factor(rk_model *m, const double *Mb);
 RK_HOT static void block_solve(rk_model *m, double *x);
+RK_HOT static void block_solve2(rk_model *m, double *restrict x, double *restrict y);
 
 /* RotorModel._solve_elastic_hub after all_blades(): the hub coordinates h = (beta, x, z) couple to
  * every blade (columns 0, ncb, ncb + 1 of its block); the blades' blocks solved one by one and h by
@@ -1238,6 +1262,38 @@ static void solve_elastic_hub(rk_model *m, const double *u, const double *q, con
 /* M = sum_g m_g L^T L (upper triangle), Q = sum_g L^T F of blade_one; sparse: the elastic
  * columns' sums run over the points where those columns are nonzero (a finite-element basis).
  * Called with a constant sparse, so the dense (modal) version keeps its fixed-length loops. */
+/* For one elastic coordinate j, over its points lo .. lo + len - 1: out[c] = sum_g mL_c . (X_j, S_y,j, S_z,j)
+ * for the hub columns c < nh1 (M_he), out[3] = sum_g F . (X_j, S_y,j, S_z,j) (Q_e); one pass, the
+ * coordinate's three rows loaded once for the four sums */
+static inline __attribute__((always_inline)) void elastic_row_sums(const double *mLh, size_t gs, int nh1,
+                                                                   const double *F0, const double *F1,
+                                                                   const double *F2, const double *x0,
+                                                                   const double *x1, const double *x2, int lo,
+                                                                   int len, double *out)
+{
+    const double *L[3][3];
+    for (int c = 0; c < 3; c++)
+        for (int a = 0; a < 3; a++) L[c][a] = mLh + ((size_t)(c < nh1 ? c : 0) * 3 + a) * gs + lo;
+    F0 += lo; F1 += lo; F2 += lo;
+    v4d z = {0, 0, 0, 0}, s0 = z, s1 = z, s2 = z, sq = z;
+    int r = 0;
+    for (; r + 4 <= len; r += 4) {
+        v4d y0 = load4(x0 + r), y1 = load4(x1 + r), y2 = load4(x2 + r);
+        sq += y0 * load4(F0 + r); sq += y1 * load4(F1 + r); sq += y2 * load4(F2 + r);
+        s0 += y0 * load4(L[0][0] + r); s0 += y1 * load4(L[0][1] + r); s0 += y2 * load4(L[0][2] + r);
+        s1 += y0 * load4(L[1][0] + r); s1 += y1 * load4(L[1][1] + r); s1 += y2 * load4(L[1][2] + r);
+        s2 += y0 * load4(L[2][0] + r); s2 += y1 * load4(L[2][1] + r); s2 += y2 * load4(L[2][2] + r);
+    }
+    double t0 = hsum4(s0), t1 = hsum4(s1), t2 = hsum4(s2), tq = hsum4(sq);
+    for (; r < len; r++) {
+        tq += x0[r] * F0[r] + x1[r] * F1[r] + x2[r] * F2[r];
+        t0 += x0[r] * L[0][0][r] + x1[r] * L[0][1][r] + x2[r] * L[0][2][r];
+        t1 += x0[r] * L[1][0][r] + x1[r] * L[1][1][r] + x2[r] * L[1][2][r];
+        t2 += x0[r] * L[2][0][r] + x1[r] * L[2][1][r] + x2[r] * L[2][2][r];
+    }
+    out[0] = t0; out[1] = t1; out[2] = t2; out[3] = tq;
+}
+
 static inline __attribute__((always_inline)) void mass_sums(rk_model *m, const double *kn, double *M, double *Q,
                                                             const int sparse)
 {
@@ -1271,11 +1327,6 @@ static inline __attribute__((always_inline)) void mass_sums(rk_model *m, const d
             const double *Ld = m->Lh + (size_t)d * 3 * gs;
             M[c * nc + d] = dot3n(mL0, Ld, mL0 + gs, Ld + gs, mL0 + 2 * gs, Ld + 2 * gs, g);
         }
-        for (int j = 0; j < n; j++) {        /* over the points where X_j, S_y,j or S_z,j is nonzero */
-            const double *S1 = m->ST + gn + j * gs, *S2 = S1 + gn, *Xj = m->X + j * gs;
-            int lo = sparse ? ylo[j] : 0, len = sparse ? yhi[j] - lo : g;
-            M[c * nc + nh1 + j] = dot3n(mL0 + lo, Xj + lo, mL0 + gs + lo, S1 + lo, mL0 + 2 * gs + lo, S2 + lo, len);
-        }
         if (nhub) {
             double ms[3];
             for (int a = 0; a < 3; a++) {
@@ -1287,11 +1338,22 @@ static inline __attribute__((always_inline)) void mass_sums(rk_model *m, const d
         }
     }
     for (int i = 0; i < n; i++) {
+        /* M_he and Q_e over the points where X_i, S_y,i or S_z,i is nonzero */
         const double *S1 = m->ST + gn + i * gs, *S2 = S1 + gn, *xi = m->X + i * gs;
         int lo = sparse ? ylo[i] : 0, len = sparse ? yhi[i] - lo : g;
-        Q[nh1 + i] = dot3n(xi + lo, F0 + lo, S1 + lo, F1 + lo, S2 + lo, F2 + lo, len);
+        double rs[4];
+        elastic_row_sums(m->mLh, gs, nh1, F0, F1, F2, xi + lo, S1 + lo, S2 + lo, lo, len, rs);
+        for (int c = 0; c < nh1; c++) M[c * nc + nh1 + i] = rs[c];
+        Q[nh1 + i] = rs[3];
         const double *mxi = m->mX + i * gs;
-        for (int j = i; j < n; j++) {          /* over the points where X_i and X_j are nonzero */
+        int j = i;
+        if (!sparse)                           /* every point: four columns per pass over m X_i */
+            for (; j + 4 <= n; j += 4) {
+                double d4[4];
+                dotn4(mxi, m->X + j * gs, gs, g, d4);
+                for (int k = 0; k < 4; k++) M[(nh1 + i) * nc + nh1 + j + k] = d4[k] + m->Cyz[i * n + j + k];
+            }
+        for (; j < n; j++) {                   /* over the points where X_i and X_j are nonzero */
             int l0 = !sparse ? 0 : xlo[i] > xlo[j] ? xlo[i] : xlo[j];
             int l1 = !sparse ? g : xhi[i] < xhi[j] ? xhi[i] : xhi[j];
             M[(nh1 + i) * nc + nh1 + j] = (l1 > l0 ? dotn(mxi + l0, m->X + j * gs + l0, l1 - l0) : 0.0)
@@ -1310,7 +1372,7 @@ static inline __attribute__((always_inline)) void mass_sums(rk_model *m, const d
     }
 }
 
-RK_HOT RK_NOINLINE static void blade_one(rk_model *m, int b, const double *u, const double *q, const double *v,
+RK_HOT RK_NOINLINE RK_CONTRACT static void blade_one(rk_model *m, int b, const double *u, const double *q, const double *v,
                       double *M, double *Q, double *aero_power, int inertial_only)
 {
     const rk_spec *p = &m->s;
@@ -1453,7 +1515,8 @@ static void copy_blade0(rk_model *m, int b, int mass)
     memcpy(m->Adot + 9 * (size_t)b, m->Adot, sizeof(double) * 9);
 }
 
-/* every blade's terms; keep: their L, F and s in Lall, Fall, sall (outputs).  Quasi-steady: the
+/* every blade's terms; keep: their L, F and s in Lall, Fall, sall (outputs; only blade 0's when the
+ * blades are alike, as its mass block: the readers take blade 0's).  Quasi-steady: the
  * kinematics of every blade first (each in its slot), the strip loads with the inflow of the
  * whole rotor, then the blades' terms with those loads */
 static int all_blades_keep(rk_model *m, const double *u, const double *q, const double *v, int inertial_only,
@@ -1473,7 +1536,8 @@ static int all_blades_keep(rk_model *m, const double *u, const double *q, const 
     }
     for (int b = 0; b < m->s.nb; b++) {
         if (m->alike && b > 0) {
-            copy_blade0(m, b, keep);                     /* blade 0's slot holds every blade's */
+            copy_blade0(m, b, 0);                        /* blade 0's slot holds every blade's */
+            continue;                                    /* its L, F, s too (rk_outputs reads blade 0's) */
         } else {
             use_slot(m, b);
             blade_one(m, b, u, q, v, m->Mall + (size_t)b * nc * nc, m->Qall + (size_t)b * nc, m->aero + b,
@@ -1543,11 +1607,18 @@ RK_HOT static int block_factor(rk_model *m, const double *Mb)
         if (C[k * n + k] == 0.0) return 0;   /* singular: the caller's accelerations are NaN */
     return 1;
 }
-RK_HOT static void block_solve(rk_model *m, double *x)
+/* x <- M_b^-1 x and, if y, y <- M_b^-1 y with block_factor's factors (two right-hand sides in one
+ * pass: the same operations on each as two passes) */
+RK_HOT static void block_solve2(rk_model *m, double *restrict x, double *restrict y)
 {
     int n = m->nblade;
     const double *C = m->chol;
-    if (!m->block_lu) {                      /* L y = x, then L^T z = y */
+    if (m->block_lu) {
+        lu_solve_ld(C, n, blade_piv(m), n, x);
+        if (y) lu_solve_ld(C, n, blade_piv(m), n, y);
+        return;
+    }
+    if (!y) {                                /* L z = x, then L^T x = z */
         for (int i = 0; i < n; i++) {
             double s = x[i];
             for (int k = 0; k < i; k++) s -= C[i * n + k] * x[k];
@@ -1560,8 +1631,20 @@ RK_HOT static void block_solve(rk_model *m, double *x)
         }
         return;
     }
-    lu_solve_ld(C, n, blade_piv(m), n, x);
+    for (int i = 0; i < n; i++) {
+        double s = x[i], t = y[i];
+        for (int k = 0; k < i; k++) { s -= C[i * n + k] * x[k]; t -= C[i * n + k] * y[k]; }
+        x[i] = s * C[i * n + i];
+        y[i] = t * C[i * n + i];
+    }
+    for (int i = n - 1; i >= 0; i--) {
+        double s = x[i], t = y[i];
+        for (int k = i + 1; k < n; k++) { s -= C[k * n + i] * x[k]; t -= C[k * n + i] * y[k]; }
+        x[i] = s * C[i * n + i];
+        y[i] = t * C[i * n + i];
+    }
 }
+RK_HOT static void block_solve(rk_model *m, double *x) { block_solve2(m, x, NULL); }
 
 /* RotorModel.solve after all_blades(): a (nq), powers (2 + nb), hub torque */
 static void solve_after_terms_q(rk_model *m, const double *u, const double *q, const double *v, double *a,
@@ -1592,7 +1675,7 @@ static void solve_after_terms(rk_model *m, const double *u, const double *v, dou
                 } else {
                     int ok = block_factor(m, Mb);
                     for (int i = 0; i < nbl; i++) { X0[i] = Qb[1 + i]; X1[i] = Mb[(1 + i) * nc]; }
-                    if (ok) { block_solve(m, X0); block_solve(m, X1); }
+                    if (ok) block_solve2(m, X0, X1);
                     else for (int i = 0; i < nbl; i++) X0[i] = X1[i] = nan;
                 }
                 for (int i = 0; i < nbl; i++) { s0 += Mb[(1 + i) * nc] * X0[i]; s1 += Mb[(1 + i) * nc] * X1[i]; }
@@ -1686,6 +1769,10 @@ static void energies_after_terms(rk_model *m, const double *u, const double *q, 
                           + p->support_stiffness_z * z * z);
     }
     for (int b = 0; b < nb; b++) {
+        if (m->alike && b > 0) {    /* blade 0's numbers (the same operations on the same numbers) */
+            for (int k = 0; k < 4; k++) out[1 + k * nb + b] = out[1 + k * nb];
+            continue;
+        }
         const double *Mb = m->Mall + (size_t)b * nc * nc, *vb = v + 1 + b * nbl;
         if (m->nhub) {
             for (int i = 0; i < nbl; i++) m->vbx[i] = vb[i];
@@ -1789,55 +1876,89 @@ int rk_outputs(rk_model *m, double t, const double *u, const double *q, const do
     if (!qdd) { free(a); return RK_ERROR; }
     /* RotorModel._aero_outputs and _hub_outputs of the prescribed-load, fixed-hub model */
     double thrust = 0.0, torque_aero = 0.0, hub_fx = 0.0, hub_fz = 0.0;
+    double force[3];
     for (int b = 0; b < nb; b++) {
-        const double *Lb = m->Lall + b * Ls, *Fb = m->Fall + b * Fs, *sb = m->sall + b * Fs;
+        /* alike blades (all_blades_keep kept blade 0's L, F, s; their accelerations are blade 0's):
+         * blade 0's outputs; only the hub's in-plane axes turn with the azimuth */
+        int copy = m->alike && b > 0;
+        const double *Lb = m->Lall + (copy ? 0 : b * Ls), *Fb = m->Fall + (copy ? 0 : b * Fs),
+                     *sb = m->sall + (copy ? 0 : b * Fs);
         const double *kn = m->kin + b * KIN;
-        qdd[0] = a[0];
-        for (int i = 0; i < nbl; i++) qdd[1 + i] = a[1 + b * nbl + i];
-        if (m->nhub) { qdd[m->ncb] = a[m->nq - 2]; qdd[m->ncb + 1] = a[m->nq - 1]; }
-        double force[3] = {0, 0, 0}, moment[3] = {0, 0, 0};
-        for (int gi = 0; gi < g; gi++) {
-            const double *Lg = Lb + (size_t)gi * 3 * nc;
-            double Fn[3];
+        if (copy) {
+            for (int k = 0; k < 11; k++) out[k * nb + b] = out[k * nb];
+        } else {
+            qdd[0] = a[0];
+            for (int i = 0; i < nbl; i++) qdd[1 + i] = a[1 + b * nbl + i];
+            if (m->nhub) { qdd[m->ncb] = a[m->nq - 2]; qdd[m->ncb + 1] = a[m->nq - 1]; }
+            double moment[3] = {0, 0, 0};
+            force[0] = force[1] = force[2] = 0.0;
+            for (int gi = 0; gi < g; gi++) {
+                const double *Lg = Lb + (size_t)gi * 3 * nc;
+                double Fn[3];
+                for (int c = 0; c < 3; c++) {
+                    double x = 0.0;
+                    for (int i = 0; i < nc; i++) x += Lg[c * nc + i] * qdd[i];
+                    Fn[c] = Fb[3 * gi + c] - p->mass[gi] * x;
+                    force[c] += Fn[c];
+                }
+                double t3[3];
+                crs(sb + 3 * gi, Fn, t3);
+                for (int c = 0; c < 3; c++) moment[c] += t3[c];
+            }
+            double phi, theta, phid, thetad;
+            const double *eta, *etad;
+            blade_coords(m, b, q, v, &phi, &theta, &eta, &phid, &thetad, &etad);
+            if (p->has_rotary) {
+                const double *om = kn + K_OM, *omd = kn + K_OMD, *J = p->J, *wR = p->wR;
+                double Gq[3] = {0, 0, 0};
+                for (int c = 0; c < nh1; c++) {
+                    const double *G = kn + 3 * m->lrows[c];
+                    for (int x = 0; x < 3; x++) Gq[x] += G[x] * qdd[c];
+                }
+                double wdot[3], Jw[3], t3[3];
+                for (int x = 0; x < 3; x++) {
+                    double e = 0.0, ed = 0.0;
+                    for (int j = 0; j < n; j++) { e += qdd[nh1 + j] * wR[x * n + j]; ed += etad[j] * wR[x * n + j]; }
+                    wdot[x] = p->wsum * (Gq[x] + omd[x]) + e;
+                    Jw[x] = J[x] * (p->wsum * om[x] + ed);
+                }
+                crs(om, Jw, t3);
+                for (int x = 0; x < 3; x++) moment[x] = moment[x] - J[x] * wdot[x] - t3[x];
+                if (p->turning) {
+                    const double *A = m->A + 9 * b, *Ad = m->Adot + 9 * b;
+                    double od[3], t1[3], t2[3], Ao[3], t4[3];
+                    for (int x = 0; x < 3; x++) od[x] = Gq[x] + omd[x];
+                    matvec3(A, od, t1);
+                    matvec3(Ad, om, t2);
+                    matvec3(A, om, Ao);
+                    crs(om, Ao, t4);
+                    for (int x = 0; x < 3; x++) moment[x] = moment[x] - (t1[x] + t2[x]) - t4[x];
+                }
+            }
+            double tip[3], sl[2];
             for (int c = 0; c < 3; c++) {
                 double x = 0.0;
-                for (int i = 0; i < nc; i++) x += Lg[c * nc + i] * qdd[i];
-                Fn[c] = Fb[3 * gi + c] - p->mass[gi] * x;
-                force[c] += Fn[c];
+                for (int j = 0; j < n; j++) x += eta[j] * p->tip[c * n + j];
+                tip[c] = x;
             }
-            double t3[3];
-            crs(sb + 3 * gi, Fn, t3);
-            for (int c = 0; c < 3; c++) moment[c] += t3[c];
-        }
-        double phi, theta, phid, thetad;
-        const double *eta, *etad;
-        blade_coords(m, b, q, v, &phi, &theta, &eta, &phid, &thetad, &etad);
-        if (p->has_rotary) {
-            const double *om = kn + K_OM, *omd = kn + K_OMD, *J = p->J, *wR = p->wR;
-            double Gq[3] = {0, 0, 0};
-            for (int c = 0; c < nh1; c++) {
-                const double *G = kn + 3 * m->lrows[c];
-                for (int x = 0; x < 3; x++) Gq[x] += G[x] * qdd[c];
+            for (int c = 0; c < 2; c++) {
+                double x = 0.0;
+                for (int j = 0; j < n; j++) x += eta[j] * p->tip_slopes[c * n + j];
+                sl[c] = x;
             }
-            double wdot[3], Jw[3], t3[3];
-            for (int x = 0; x < 3; x++) {
-                double e = 0.0, ed = 0.0;
-                for (int j = 0; j < n; j++) { e += qdd[nh1 + j] * wR[x * n + j]; ed += etad[j] * wR[x * n + j]; }
-                wdot[x] = p->wsum * (Gq[x] + omd[x]) + e;
-                Jw[x] = J[x] * (p->wsum * om[x] + ed);
-            }
-            crs(om, Jw, t3);
-            for (int x = 0; x < 3; x++) moment[x] = moment[x] - J[x] * wdot[x] - t3[x];
-            if (p->turning) {
-                const double *A = m->A + 9 * b, *Ad = m->Adot + 9 * b;
-                double od[3], t1[3], t2[3], Ao[3], t4[3];
-                for (int x = 0; x < 3; x++) od[x] = Gq[x] + omd[x];
-                matvec3(A, od, t1);
-                matvec3(Ad, om, t2);
-                matvec3(A, om, Ao);
-                crs(om, Ao, t4);
-                for (int x = 0; x < 3; x++) moment[x] = moment[x] - (t1[x] + t2[x]) - t4[x];
-            }
+            double rho[3];
+            for (int c = 0; c < 3; c++) rho[c] = p->hub_radius * kn[K_EX + c] + tip[c] + (c == 0 ? p->blade_length : 0.0);
+            out[0 * nb + b] = dot3(rho, kn + K_EY);
+            out[1 * nb + b] = -dot3(rho, kn + K_EZ);
+            out[2 * nb + b] = phi;
+            out[3 * nb + b] = theta;
+            out[4 * nb + b] = tip[1];
+            out[5 * nb + b] = -tip[2];
+            out[6 * nb + b] = sl[0];
+            out[7 * nb + b] = -sl[1];
+            out[8 * nb + b] = force[1];
+            out[9 * nb + b] = moment[2];
+            out[10 * nb + b] = moment[1];
         }
         {
             /* the blade's force on the hub in the hub's inertial in-plane axes, the prescribed
@@ -1863,30 +1984,6 @@ int rk_outputs(rk_model *m, double t, const double *u, const double *q, const do
                     torque_aero -= dot3(t3, ey);
                 }
         }
-        double tip[3], sl[2];
-        for (int c = 0; c < 3; c++) {
-            double x = 0.0;
-            for (int j = 0; j < n; j++) x += eta[j] * p->tip[c * n + j];
-            tip[c] = x;
-        }
-        for (int c = 0; c < 2; c++) {
-            double x = 0.0;
-            for (int j = 0; j < n; j++) x += eta[j] * p->tip_slopes[c * n + j];
-            sl[c] = x;
-        }
-        double rho[3];
-        for (int c = 0; c < 3; c++) rho[c] = p->hub_radius * kn[K_EX + c] + tip[c] + (c == 0 ? p->blade_length : 0.0);
-        out[0 * nb + b] = dot3(rho, kn + K_EY);
-        out[1 * nb + b] = -dot3(rho, kn + K_EZ);
-        out[2 * nb + b] = phi;
-        out[3 * nb + b] = theta;
-        out[4 * nb + b] = tip[1];
-        out[5 * nb + b] = -tip[2];
-        out[6 * nb + b] = sl[0];
-        out[7 * nb + b] = -sl[1];
-        out[8 * nb + b] = force[1];
-        out[9 * nb + b] = moment[2];
-        out[10 * nb + b] = moment[1];
     }
     out[11 * nb] = q[0];
     out[11 * nb + 1] = v[0];
@@ -1974,10 +2071,11 @@ static void fail(char *msg, int msglen, const char *fmt, ...)
     va_end(ap);
 }
 
-static int finite_all(const double *x, int n)
+static inline int finite_all(const double *x, int n)
 {
-    for (int i = 0; i < n; i++) if (!isfinite(x[i])) return 0;
-    return 1;
+    int bad = 0;
+    for (int i = 0; i < n; i++) bad |= !isfinite(x[i]);
+    return !bad;
 }
 
 static double solve_count(rk_model *m, double t, const double *u, const double *q, const double *v,
@@ -2227,16 +2325,35 @@ int rk_ga_lu_solve(const rk_model *m, const rk_ga_memory *mem, double *x)
     return RK_OK;
 }
 
-static void error_scale(const rk_ga_config *c, const double *qo, const double *qn, int n, double *out)
+/* Integrator.error_scale: atol_i + rtol max(|q_old|, |q_new|) (np.maximum: NaN if either is) */
+static inline void error_scale(const rk_ga_config *c, const double *restrict qo, const double *restrict qn, int n,
+                               double *restrict out)
 {
+    const double *restrict atol = c->atol_q;
+    const uint8_t *restrict cyclic = c->cyclic;
+    double rtol = c->rtol;
     for (int i = 0; i < n; i++) {
-        double mag = fmax(fabs(qo[i]), fabs(qn[i]));
-        out[i] = c->atol_q[i] + c->rtol * (c->cyclic[i] ? 0.0 : mag);
+        double a = fabs(qo[i]), b = fabs(qn[i]);
+        double mag = (a > b || a != a) ? a : b;
+        out[i] = atol[i] + rtol * (cyclic[i] ? 0.0 : mag);
     }
 }
 
+/* max_i |k x_i| / sc_i, NaN if any term is (the Newton correction's and the local error's size) */
+static inline double scaled_max(double k, const double *restrict x, const double *restrict sc, int n)
+{
+    double mx = 0.0;
+    int nan = 0;
+    for (int i = 0; i < n; i++) {
+        double e = fabs(k * x[i]) / sc[i];
+        nan |= e != e;
+        mx = e > mx ? e : mx;
+    }
+    return nan ? NAN : mx;
+}
+
 /* returns 1 converged, 0 failed (reason set) */
-static int ga_newton(ga_ctx *x, double t1, const double *q_n, const double *q_pred, const double *v_pred,
+RK_HOT static int ga_newton(ga_ctx *x, double t1, const double *q_n, const double *q_pred, const double *v_pred,
                      const double *a_n, const double *ab_n, double h, const double *a_guess,
                      double *a1, double *ab1, double *q1, double *v1, double *P1, int *slow)
 {
@@ -2262,12 +2379,8 @@ static int ga_newton(ga_ctx *x, double t1, const double *q_n, const double *q_pr
         }
         ga_lu_solve(x->m, x->mem, res);
         error_scale(c, q_n, q1, n, sc);
-        double size = 0.0;
-        for (int i = 0; i < n; i++) {
-            a1[i] -= res[i];
-            double e = fabs(cq * res[i]) / sc[i];
-            if (e > size || isnan(e)) size = isnan(e) ? NAN : e;
-        }
+        for (int i = 0; i < n; i++) a1[i] -= res[i];
+        double size = scaled_max(cq, res, sc, n);
         if (have_prev) {
             theta = previous > 0 ? size / previous : 0.0;
             if (theta >= 1.0) {
@@ -2301,6 +2414,15 @@ enum { ST_OK = 0, ST_NEWTON, ST_ERROR, ST_FAIL };
 static int ga_jacobian_stale(const rk_ga_config *c, double jac_speed, double speed)
 {
     return fabs(speed - jac_speed) > 0.1 * fmax(fabs(jac_speed), c->rate_scale);
+}
+
+/* GeneralizedAlpha._step_changed: the iteration matrix is factorised again only for a step that
+ * differs from the one it was formed with by more than 1e-9 relative; the equal sub-steps of a
+ * communication step, remaining / k, differ in their last bits (4 of 5 factorisations of the paper
+ * scene were for such a step) */
+static int ga_step_changed(double lu_h, double h)
+{
+    return !(fabs(h - lu_h) <= 1e-9 * h);
 }
 
 /* one step; y is updated and the memory replaced on ST_OK */
@@ -2345,7 +2467,7 @@ RK_HOT static int ga_step(ga_ctx *x, double t, double *y, double h, double *err_
             ga_factor(x, h);
         } else if (attempt == 1) {
             break;
-        } else if (mem->scal[S_LUOK] == 0.0 || mem->scal[S_LUH] != h) {
+        } else if (mem->scal[S_LUOK] == 0.0 || ga_step_changed(mem->scal[S_LUH], h)) {
             ga_factor(x, h);
         }
         ok = ga_newton(x, t1, q, q_pred, v_pred, a_n, ab_n, h, attempt == 0 ? a_guess : a_n,
@@ -2361,13 +2483,8 @@ RK_HOT static int ga_step(ga_ctx *x, double t, double *y, double h, double *err_
     for (int i = 0; i < n; i++) est[i] = ab1[i] - ab_n[i];
     ga_lu_solve(x->m, mem, est);
     error_scale(c, q, q1, n, sc);
-    double err = 0.0;
-    int bad = 0;
-    for (int i = 0; i < n; i++) {
-        double e = fabs(ch * est[i]) / sc[i];
-        if (!(e <= err)) { if (isnan(e)) bad = 1; else err = e; }
-    }
-    if (bad || !isfinite(err)) {
+    double err = scaled_max(ch, est, sc, n);
+    if (!isfinite(err)) {
         snprintf(x->reason, sizeof x->reason, "non-finite error estimate");
         return ST_NEWTON;
     }
