@@ -136,6 +136,8 @@ typedef struct {
     /* the simulation state (cur) and the copy a failed step restores (saved) */
     size_t n_doubles, state_bytes;
     unsigned char *cur, *saved;
+    /* saved's Jacobian (f_q, f_v) equals cur's: a step copies only what comes before it (fmi2DoStep) */
+    int jac_saved;
     rk_ga_memory mem;     /* pointers into cur */
     double *pool;         /* outputs: rk_outputs' result + 4 */
     int n_kernel_out, pool_valid;
@@ -344,6 +346,7 @@ static int in_range(const rbn_var *v, double value)
 static void initial_state(Instance *inst)
 {
     memset(inst->cur, 0, inst->state_bytes);
+    inst->jac_saved = 0;
     double *d = sd(inst, inst->cur);
     d[S_T] = 0.0;
     d[S_HAVE_MEMORY] = 0.0;
@@ -1193,6 +1196,15 @@ static int energy_guard(Instance *inst)
     return 1;
 }
 
+/* The undo of a failed step, without copying the 67 KB of Jacobian and iteration matrix at every step
+ * (about 60 % of the instructions a step of the paper scene spent outside the kernel): the doubles
+ * before f_q and the counters are saved; f_q and f_v are saved only after a step formed a new
+ * Jacobian (kernel counter 3), and put back only if the failed step formed one; the LU factors
+ * and their pivots are not saved: factorised again from f_q, f_v at lu_h by the next advance
+ * (the same operations on the same numbers as the factors that were there).  Returns the advance's
+ * status; on failure the state is as before it. */
+static int advance_or_undo(Instance *inst, double h);
+
 /* the step proper, on inst->cur; 0, or 1 with inst->msg (the caller restores the state) */
 static int advance(Instance *inst, double h)
 {
@@ -1227,6 +1239,30 @@ static int advance(Instance *inst, double h)
         return 1;
     }
     return energy_guard(inst);
+}
+
+static int advance_or_undo(Instance *inst, double h)
+{
+    size_t head = 8 * off_fq(inst), jac = 16 * (size_t)inst->nq * (size_t)inst->nq;
+    size_t cnt = 8 * inst->n_doubles, cnt_bytes = 4 * sizeof(int64_t);
+    if (!inst->jac_saved) {
+        memcpy(inst->saved + head, inst->cur + head, jac);
+        inst->jac_saved = 1;
+    }
+    memcpy(inst->saved, inst->cur, head);
+    memcpy(inst->saved + cnt, inst->cur + cnt, cnt_bytes);
+    int64_t jacobians = inst->mem.counters[3];
+    if (advance(inst, h) == 0) {
+        if (inst->mem.counters[3] != jacobians) inst->jac_saved = 0;
+        return 0;
+    }
+    int formed = inst->mem.counters[3] != jacobians;
+    memcpy(inst->cur, inst->saved, head);
+    if (formed) memcpy(inst->cur + head, inst->saved + head, jac);
+    memcpy(inst->cur + cnt, inst->saved + cnt, cnt_bytes);
+    inst->mem.scal[5] = 0.0;   /* lu_valid: factorised again at the next advance */
+    inst->pool_valid = 0;      /* recomputed from the restored state: the same values */
+    return 1;
 }
 
 FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
@@ -1265,10 +1301,7 @@ FMI2_EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunication
             return fmi2Discard;
         }
     }
-    memcpy(inst->saved, inst->cur, inst->state_bytes);
-    if (advance(inst, h) != 0) {
-        memcpy(inst->cur, inst->saved, inst->state_bytes);
-        inst->pool_valid = 0;      /* recomputed from the restored state: the same values */
+    if (advance_or_undo(inst, h)) {
         inst->discarded = 1;
         log_msg(inst, fmi2Discard, CAT_DISCARD,
                 "doStep from t = %.17g s with h = %.17g s failed: %s; the state is unchanged (retry with a "
@@ -1457,6 +1490,7 @@ FMI2_EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
     memcpy(inst->settings, st->settings, sizeof inst->settings);   /* the state's integrator settings */
     apply_settings(inst);
     memcpy(inst->cur, st->sim, inst->state_bytes);
+    inst->jac_saved = 0;
     inst->pool_valid = 0;
     inst->discarded = 0;
     return fmi2OK;
