@@ -486,7 +486,7 @@ static inline __attribute__((always_inline)) double dot3n(const double *restrict
 }
 
 /* skew(c)[i][k] = sum_j c_j eps_ijk : skew(c) s = c x s */
-static void skew(const double *c, double *X)
+static inline __attribute__((always_inline)) void skew(const double *c, double *X)
 {
     X[0] = 0; X[1] = -c[2]; X[2] = c[1];
     X[3] = c[2]; X[4] = 0; X[5] = -c[0];
@@ -707,14 +707,14 @@ RK_HOT RK_CONTRACT static void point_kinematics(rk_model *m, const double *kn, d
 }
 
 /* turned-inertia helpers (RotorModel._turn_linear / _turn_quadratic) */
-static void turn_linear(const double *J, const double *m1, double *out)
+static inline __attribute__((always_inline)) void turn_linear(const double *J, const double *m1, double *out)
 {
     double X[9];
     skew(m1, X);
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++) out[3 * i + j] = X[3 * i + j] * J[j] - J[i] * X[3 * i + j];
 }
-static void turn_quadratic(const double *J, const double *M2, double *out)
+static inline __attribute__((always_inline)) void turn_quadratic(const double *J, const double *M2, double *out)
 {
     /* XJX_ij = sum_k J_k eps_kmi eps_knj M2_mn ; with X = [theta x] it is sum_g w (X^T J X).  The
      * nonzero terms of the sum, in its order (k, m, n); 0.0 + as the sum started from zero */
@@ -735,7 +735,7 @@ static void turn_quadratic(const double *J, const double *M2, double *out)
         for (int j = 0; j < 3; j++) out[3 * i + j] -= 0.5 * (XXJ[3 * i + j] + XXJ[3 * j + i]);
 }
 
-static void matvec3(const double *A, const double *x, double *o)
+static inline __attribute__((always_inline)) void matvec3(const double *A, const double *x, double *o)
 {
     for (int i = 0; i < 3; i++) o[i] = A[3 * i] * x[0] + A[3 * i + 1] * x[1] + A[3 * i + 2] * x[2];
 }
