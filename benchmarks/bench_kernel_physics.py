@@ -106,7 +106,7 @@ def main(argv=None):
                 # the same without the axisymmetric shortcut (every blade evaluated: a rotor whose
                 # blades differ), so that the ratio is the code's other changes alone
                 cases.append((f"paper, {fid}, every blade evaluated",
-                              [("old kernel", lambda p=p: make_sim(p.replace(), old)),
+                              [("old kernel", lambda p=p: every_blade(make_sim(p.replace(), old))),
                                ("this kernel", lambda p=p: every_blade(make_sim(p.replace())))],
                               lambda t, u=u: u, 0.01))
         else:
