@@ -1197,7 +1197,7 @@ static int energy_guard(Instance *inst)
 }
 
 /* The undo of a failed step, without copying the 67 KB of Jacobian and iteration matrix at every step
- * (about 60 % of the instructions a step of the paper scene spent outside the kernel): the doubles
+ * (14 M of the 213 M instructions of the paper scene in the C host, under callgrind): the doubles
  * before f_q and the counters are saved; f_q and f_v are saved only after a step formed a new
  * Jacobian (kernel counter 3), and put back only if the failed step formed one; the LU factors
  * and their pivots are not saved: factorised again from f_q, f_v at lu_h by the next advance
