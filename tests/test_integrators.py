@@ -206,3 +206,28 @@ def test_jacobian_speed_travels_with_the_memory():
         other.integrator.set_memory(mem)
         assert math.isnan(float(other.integrator.get_memory()["jac_speed"]))
         assert not other.integrator._jacobian_stale(1e6)
+
+
+def test_iteration_matrix_kept_for_a_step_equal_but_for_its_last_bits():
+    """The equal sub-steps of a communication step, remaining / k, differ in their last bits; the
+    iteration matrix is factorised again only for a step more than 1e-9 relative from its own (the
+    same rule in the kernel: both backends take the same steps, tests/test_kernel.py)."""
+    from rotor_fmu.integrators import GeneralizedAlpha
+    from rotor_fmu.simulation import Simulator
+    sim = Simulator(RotorParameters(backend="numpy"))
+    ga = sim.integrator
+    assert isinstance(ga, GeneralizedAlpha)
+    for _ in range(60):               # past the start's short steps: at max_step from about 0.5 s
+        sim.do_step(0.01)
+    h = ga.lu_h
+    assert not ga._step_changed(h * (1 + 1e-12)) and not ga._step_changed(h * (1 - 5e-10))
+    assert ga._step_changed(h * (1 + 1e-6)) and ga._step_changed(0.5 * h)
+    factored = []
+    real = ga._factor
+    ga._factor = lambda hh: (factored.append(hh), real(hh))
+    steps = ga.n_steps
+    for _ in range(10):
+        sim.do_step(0.01)
+    # 0.1 s at max_step 2.5 ms: 40 sub-steps of one length up to round-off, one factorisation at most
+    # (it was one per communication step)
+    assert ga.n_steps - steps == 40 and len(factored) <= 1, (ga.n_steps - steps, factored)

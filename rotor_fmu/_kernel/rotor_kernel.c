@@ -109,7 +109,7 @@ struct rk_model {
     int nh, nblade, nc, nq, nh1;
     int lrows[3], hrows[3];    /* rows of vecs (e^_y, e^_z, e_y) and of Z of the hinge-like columns */
     void *blocks[128];
-    int nblocks;
+    int nblocks, alloc_failed;   /* alloc_failed: an alloc() returned NULL (rk_new then fails) */
     /* per-blade workspace */
     double *sp, *sd, *L, *F;                        /* (g 3), (g 3), (g 3 nc), (g 3) */
     double *Mall, *Qall, *aero;                     /* (nb nc nc), (nb nc), (nb) */
@@ -186,9 +186,9 @@ const char *rk_message(const rk_model *m) { return m ? m->message : ""; }
 
 static void *alloc(rk_model *m, size_t n)
 {
-    if (m->nblocks >= 128) return NULL;
-    void *p = calloc(n ? n : 1, sizeof(double));
+    void *p = m->nblocks < 128 ? calloc(n ? n : 1, sizeof(double)) : NULL;
     if (p) m->blocks[m->nblocks++] = p;
+    else m->alloc_failed = 1;
     return p;
 }
 
@@ -372,7 +372,7 @@ rk_model *rk_new(const rk_spec *spec)
     m->Fall = alloc(m, (size_t)nb * g * 3);
     m->sall = alloc(m, (size_t)nb * g * 3);
     m->Cyz = alloc(m, nn);
-    if (!ok || !m->F) { rk_free(m); return NULL; }
+    if (!ok || m->alloc_failed) { rk_free(m); return NULL; }   /* every allocation so far, checked */
     /* the constant part of the elastic mass block: the y and z rows of J = S - e_x (H eta)^T */
     for (int gi = 0; gi < g; gi++) {
         const double *Sg = m->s.S + (size_t)gi * 3 * n;
@@ -398,8 +398,7 @@ rk_model *rk_new(const rk_spec *spec)
     m->th3 = alloc(m, 3 * gs);
     m->thd3 = alloc(m, 3 * gs);
     m->wth = alloc(m, 3 * gs);
-    if (!m->ST || !m->HJ || !m->RT || !m->HEs || !m->HDs || !m->X || !m->mX || !m->s3 || !m->sd3 || !m->hdd ||
-        !m->F3 || !m->Lh || !m->mLh || !m->th3 || !m->thd3 || !m->wth) { rk_free(m); return NULL; }
+    if (m->alloc_failed) { rk_free(m); return NULL; }
     for (int gi = 0; gi < g; gi++)
         for (int a = 0; a < 3; a++)
             for (int j = 0; j < n; j++) {
@@ -411,7 +410,7 @@ rk_model *rk_new(const rk_spec *spec)
             for (int j = 0; j < n; j++) m->HJ[((size_t)j * n + i) * gs + gi] = m->s.H[(size_t)gi * nn + i * n + j];
     m->mS1 = alloc(m, n + 1);
     m->mS2 = alloc(m, n + 1);
-    if (!m->mS2) { rk_free(m); return NULL; }
+    if (m->alloc_failed) { rk_free(m); return NULL; }
     m->msum = 0.0;
     for (int gi = 0; gi < g; gi++) m->msum += m->s.mass[gi];
     for (int j = 0; j < n; j++) {
