@@ -32,6 +32,7 @@ import html
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -242,6 +243,22 @@ def package_files() -> list:
     return sorted(out, key=lambda x: x[1])
 
 
+def stripped_library(src: Path, tmp_dir: str) -> Path:
+    """A copy of the shared library ``src`` without its debug sections, or ``src`` itself if there is
+    no ``strip`` or it fails.  The compiled kernel is built with Python's CFLAGS, which carry -g:
+    0.84 MB of which 0.25 MB is the library proper; unzipping the FMU (fmpy extracts it at every
+    ``simulate_fmu``) then takes 5 ms less of about 27 ms.  The code is the same bytes."""
+    strip = shutil.which("strip")
+    if strip is None:
+        return src
+    dst = Path(tmp_dir) / src.name
+    try:
+        r = subprocess.run([strip, "--strip-debug", "-o", str(dst), str(src)], capture_output=True, timeout=60)
+    except (OSError, subprocess.SubprocessError):
+        return src
+    return dst if r.returncode == 0 and dst.is_file() else src
+
+
 def build_hash(files) -> str:
     """Hash of the bundled code: its modules load under a name private to this build."""
     h = hashlib.sha256()
@@ -353,7 +370,7 @@ def build(blades: int = 4, out: Path | str = DEFAULT_OUT, check: bool = True, cc
             z.writestr("modelDescription.xml", model_description(blades, guid, deps))
             z.write(shim, f"binaries/linux64/{MODEL}.so")
             for src, name in files:
-                z.write(src, name)
+                z.write(stripped_library(src, d) if src.suffix == ".so" else src, name)
             # the blade basis of the default parameters: the FMU starts without computing it
             from rotor_fmu.basis_cache import bundle_entry
             basis_name, basis_data = bundle_entry(RotorParameters(n_blades=blades))

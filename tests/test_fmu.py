@@ -194,6 +194,24 @@ def test_fmu_layout(fmu_path):
     assert not [n for n in names if n.startswith("binaries/") and n != "binaries/linux64/RotorBlade.so"]
 
 
+def test_bundled_kernel_without_debug_sections(fmu_path, tmp_path):
+    """build_fmu.py bundles the compiled kernel stripped of its debug sections (Python's CFLAGS carry
+    -g): the same code, a third of the bytes to unzip at every fmpy.simulate_fmu."""
+    import shutil
+    from rotor_fmu import kernel
+    if not kernel.available() or shutil.which("strip") is None:
+        pytest.skip("no compiled kernel or no strip")
+    with zipfile.ZipFile(fmu_path) as z:
+        name = next(n for n in z.namelist() if n.startswith("resources/rotor_fmu/_rotor_kernel"))
+        bundled = z.read(name)
+    built = Path(kernel.__file__).parent / Path(name).name
+    assert b".debug_info" not in bundled
+    assert len(bundled) <= built.stat().st_size
+    lib = tmp_path / Path(name).name
+    lib.write_bytes(bundled)
+    assert kernel.open_library(lib).rk_version() == kernel._lib.rk_version()
+
+
 # ---------------------------------------------------------------------- results
 @pytest.mark.parametrize("params, steps", [
     (RIGID, [2e-3] * 10 + [7e-3] * 2 + [1.2e-2]),                              # variable, some > max_step
