@@ -1257,10 +1257,6 @@ static void solve_elastic_hub(rk_model *m, const double *u, const double *q, con
     powers[1] = p->d_shaft * hd[0] * hd[0] + (cx * hd[1] * hd[1] + cz * hd[2] * hd[2]) + damp_sum;
 }
 
-/* one blade: M (nc nc), Q (nc), aero power; kinematics left in the workspace */
-/* M = sum_g m_g L^T L (upper triangle), Q = sum_g L^T F of blade_one; sparse: the elastic
- * columns' sums run over the points where those columns are nonzero (a finite-element basis).
- * Called with a constant sparse, so the dense (modal) version keeps its fixed-length loops. */
 /* For one elastic coordinate j, over its points lo .. lo + len - 1: out[c] = sum_g mL_c . (X_j, S_y,j, S_z,j)
  * for the hub columns c < nh1 (M_he), out[3] = sum_g F . (X_j, S_y,j, S_z,j) (Q_e); one pass, the
  * coordinate's three rows loaded once for the four sums */
@@ -1293,6 +1289,9 @@ static inline __attribute__((always_inline)) void elastic_row_sums(const double 
     out[0] = t0; out[1] = t1; out[2] = t2; out[3] = tq;
 }
 
+/* M = sum_g m_g L^T L (upper triangle), Q = sum_g L^T F of blade_one; sparse: the elastic
+ * columns' sums run over the points where those columns are nonzero (a finite-element basis).
+ * Called with a constant sparse, so the dense (modal) version keeps its fixed-length loops. */
 static inline __attribute__((always_inline)) void mass_sums(rk_model *m, const double *kn, double *M, double *Q,
                                                             const int sparse)
 {
@@ -1371,6 +1370,7 @@ static inline __attribute__((always_inline)) void mass_sums(rk_model *m, const d
     }
 }
 
+/* one blade: M (nc nc), Q (nc), aero power; kinematics left in the workspace */
 RK_HOT RK_NOINLINE RK_CONTRACT static void blade_one(rk_model *m, int b, const double *u, const double *q, const double *v,
                       double *M, double *Q, double *aero_power, int inertial_only)
 {
@@ -1537,11 +1537,10 @@ static int all_blades_keep(rk_model *m, const double *u, const double *q, const 
         if (m->alike && b > 0) {
             copy_blade0(m, b, 0);                        /* blade 0's slot holds every blade's */
             continue;                                    /* its L, F, s too (rk_outputs reads blade 0's) */
-        } else {
-            use_slot(m, b);
-            blade_one(m, b, u, q, v, m->Mall + (size_t)b * nc * nc, m->Qall + (size_t)b * nc, m->aero + b,
-                      inertial_only);
         }
+        use_slot(m, b);
+        blade_one(m, b, u, q, v, m->Mall + (size_t)b * nc * nc, m->Qall + (size_t)b * nc, m->aero + b,
+                  inertial_only);
         if (keep) {
             memcpy(m->Lall + b * Ls, m->L, sizeof(double) * Ls);
             memcpy(m->Fall + b * Fs, m->F, sizeof(double) * Fs);
@@ -1698,10 +1697,11 @@ static void solve_after_terms(rk_model *m, const double *u, const double *v, dou
         for (int b = 0; b < nb; b++) {
             const double *Mb = m->Mall + b * ms, *Qb = m->Qall + (size_t)b * nc;
             double *ak = a + 1 + b * nbl;
-            if (m->alike && b > 0) memcpy(ak, a + 1, sizeof(double) * nbl);
-            else for (int i = 0; i < nbl; i++) ak[i] = Qb[1 + i] - Mb[(1 + i) * nc] * betadd;
-            if (nbl && !(m->alike && b > 0)) {
-                if (block_factor(m, Mb)) block_solve(m, ak);
+            if (m->alike && b > 0) {   /* blade 0's solve */
+                memcpy(ak, a + 1, sizeof(double) * nbl);
+            } else {
+                for (int i = 0; i < nbl; i++) ak[i] = Qb[1 + i] - Mb[(1 + i) * nc] * betadd;
+                if (nbl && block_factor(m, Mb)) block_solve(m, ak);
                 else for (int i = 0; i < nbl; i++) ak[i] = nan;
             }
             for (int i = 0; i < nbl; i++) s += Mb[(1 + i) * nc] * ak[i];
@@ -1844,10 +1844,9 @@ static void energies_after_terms(rk_model *m, const double *u, const double *q, 
 int rk_body_energies(rk_model *m, const double *u, const double *q, const double *v, double *out)
 {
     if (!m) return RK_ERROR;
-    /* the mass blocks only: inertial terms (the forces are not needed); every blade's, which
-     * energies_after_terms reads */
+    /* the mass blocks only: inertial terms (the forces are not needed); alike blades take blade 0's
+     * energies in energies_after_terms */
     all_blades_keep(m, u, q, v, 1, 0);
-    for (int b = 1; m->alike && b < m->s.nb; b++) copy_blade0(m, b, 1);
     energies_after_terms(m, u, q, v, out, NULL);
     return RK_OK;
 }
