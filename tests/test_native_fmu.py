@@ -460,6 +460,13 @@ def test_step_failure_discards_and_restores(native_dir, md):
         assert a.messages(FMI_DISCARD), a.log
         assert np.array_equal(before[0], _state_probe(a)[0])
         a.set(aero_lift=lift)
+        # the state after the undo serialises and comes back (the failed step's iteration-matrix
+        # factors, which the undo does not restore, are refactorised, not part of the state)
+        state = a.fmu.getFMUstate()
+        restored = a.fmu.deSerializeFMUstate(a.fmu.serializeFMUstate(state))
+        a.fmu.setFMUstate(restored)
+        a.fmu.freeFMUstate(restored)
+        a.fmu.freeFMUstate(state)
         assert np.array_equal(_run(a, 4), _run(b, 4))
     finally:
         a.free()
@@ -618,6 +625,20 @@ def test_fmu_state_round_trip(native_dir, md):
             a.fmu.deSerializeFMUstate(bytes(bad))
         with pytest.raises(FMICallException):
             a.fmu.deSerializeFMUstate(bytes(blob[:-8]))
+        # the iteration matrix's LU factors (the last doubles of the block, before the counters and
+        # the pivots) are not state: refactorised, so whatever they hold (after the undo of a failed
+        # step: that step's) the state is accepted and continues bit for bit
+        import struct
+        from rotor_fmu.parameters import RotorParameters
+        from rotor_fmu.simulation import Simulator
+        nq = Simulator(RotorParameters(n_blades=N_BLADES)).integrator.n_q
+        stale = bytearray(blob)
+        struct.pack_into("<d", stale, len(blob) - 4 * nq - 4 * 8 - 8, float("nan"))
+        again = a.fmu.deSerializeFMUstate(bytes(stale))
+        a.fmu.setFMUstate(again)
+        a.t = t0
+        assert all(np.array_equal(x, _run(a, 1)) for x in first)
+        a.fmu.freeFMUstate(again)
         a.fmu.freeFMUstate(state)
         a.fmu.freeFMUstate(restored)
     finally:

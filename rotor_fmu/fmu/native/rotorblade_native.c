@@ -1196,15 +1196,6 @@ static int energy_guard(Instance *inst)
     return 1;
 }
 
-/* The undo of a failed step, without copying the 67 KB of Jacobian and iteration matrix at every step
- * (14 M of the 213 M instructions of the paper scene in the C host, under callgrind): the doubles
- * before f_q and the counters are saved; f_q and f_v are saved only after a step formed a new
- * Jacobian (kernel counter 3), and put back only if the failed step formed one; the LU factors
- * and their pivots are not saved: factorised again from f_q, f_v at lu_h by the next advance
- * (the same operations on the same numbers as the factors that were there).  Returns the advance's
- * status; on failure the state is as before it. */
-static int advance_or_undo(Instance *inst, double h);
-
 /* the step proper, on inst->cur; 0, or 1 with inst->msg (the caller restores the state) */
 static int advance(Instance *inst, double h)
 {
@@ -1241,6 +1232,13 @@ static int advance(Instance *inst, double h)
     return energy_guard(inst);
 }
 
+/* The undo of a failed step, without copying the 67 KB of Jacobian and iteration matrix at every step
+ * (14 M of the 213 M instructions of the paper scene in the C host, under callgrind): the doubles
+ * before f_q and the counters are saved; f_q and f_v are saved only after a step formed a new
+ * Jacobian (kernel counter 3), and put back only if the failed step formed one; the LU factors
+ * and their pivots are not saved: factorised again from f_q, f_v at lu_h by the next advance
+ * (the same operations on the same numbers as the factors that were there).  Returns the advance's
+ * status; on failure the state is as before it. */
 static int advance_or_undo(Instance *inst, double h)
 {
     size_t head = 8 * off_fq(inst), jac = 16 * (size_t)inst->nq * (size_t)inst->nq;
@@ -1589,9 +1587,11 @@ FMI2_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte s
             return error(inst, "fmi2DeSerializeFMUstate: corrupt state (parameter '%s' = %.17g outside %s)", v->name,
                          settings[k], v->allowed);
     }
-    /* every double of the simulation state finite, the flags 0/1: nothing the kernel would trip on */
+    /* every double of the simulation state finite, the flags 0/1: nothing the kernel would trip on.  The
+     * LU factors after them are not state (refactorised below; after the undo of a failed step they
+     * are that step's, which may be anything) */
     const unsigned char *block = p;
-    for (size_t k = 0; k < inst->n_doubles; k++) {
+    for (size_t k = 0; k < off_lu(inst); k++) {
         double x;
         memcpy(&x, block + 8 * k, 8);
         if (!isfinite(x)) return error(inst, "fmi2DeSerializeFMUstate: corrupt state (non-finite value %zu)", k);
