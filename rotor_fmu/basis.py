@@ -157,6 +157,39 @@ def modal_damping(M: np.ndarray, K: np.ndarray, zeta: float) -> np.ndarray:
     return (Mphi * (2.0 * zeta * omega)) @ Mphi.T
 
 
+def uncoupled_groups(M: np.ndarray, K: np.ndarray) -> list:
+    """The coordinates of (K, M) in groups that no entry of either matrix couples: the connected
+    components of the pattern of M + K (exact zeros).  An untwisted beam without offsets has four,
+    the axial, lag (v, theta_z), flap (w, theta_y) and torsion motions; their modes are pure."""
+    from scipy.sparse.csgraph import connected_components
+    _, label = connected_components((M != 0) | (K != 0), directed=False)
+    return [np.flatnonzero(label == c) for c in range(label.max() + 1)] if label.size else []
+
+
+#: a part of the span in one uncoupled group counts as a direction of the basis if its singular
+#: value (of the span's orthonormal basis restricted to the group) exceeds this; the parts of the
+#: basis shapes below it are the numerical residue of their construction (1e-13 to 1e-6 of the
+#: shapes on the paper and Kane blades, against singular values of 1 for the real directions)
+SPLIT_THRESHOLD = 1e-3
+
+
+def _split_span(U: np.ndarray, groups: list):
+    """Columns spanning the parts of span(U) (U orthonormal) in each group, each zero outside its
+    group, with the group of each column; None if the span is not the direct sum of those parts
+    (a shape that mixes the groups for real)."""
+    parts, owner = [], []
+    for k, rows in enumerate(groups):
+        W, sv, _ = np.linalg.svd(U[rows], full_matrices=False)
+        keep = sv > SPLIT_THRESHOLD
+        block = np.zeros((U.shape[0], int(keep.sum())))
+        block[rows] = W[:, keep]
+        parts.append(block)
+        owner += [k] * block.shape[1]
+    if sum(b.shape[1] for b in parts) != U.shape[1]:
+        return None
+    return np.hstack(parts), np.array(owner)
+
+
 def modal_directions(M: np.ndarray, K: np.ndarray, phi: np.ndarray, fe: BladeBasis):
     """Re-orient a basis ``phi`` (columns in the FE coordinates) inside its span.
 
@@ -164,12 +197,34 @@ def modal_directions(M: np.ndarray, K: np.ndarray, phi: np.ndarray, fe: BladeBas
     ``(K, M)`` (well-conditioned modal mass), each direction signed so that its
     largest tip component is positive.  Drops columns already inside the span of
     the others.
+
+    Where (K, M) do not couple some coordinates (:func:`uncoupled_groups`: the axial, lag,
+    flap and torsion motions of an untwisted blade) and the span is the direct sum of its
+    parts in those groups, each direction is found inside one group, so it is exactly zero
+    in the others: its modes are then pure in exact arithmetic, not only to the round-off of
+    an eigensolver, and the kernel skips the structural zeros of S, R and H (a lag mode has
+    no flap slope).  The span is the same up to the numerical residue of its construction
+    (:data:`SPLIT_THRESHOLD`).
     """
     U, sv, _ = np.linalg.svd(phi / np.linalg.norm(phi, axis=0), full_matrices=False)
     phi = U[:, sv > 1e-8 * sv[0]]
     import scipy.linalg
-    lam, rot = scipy.linalg.eigh(phi.T @ K @ phi, phi.T @ M @ phi)
-    phi = phi @ rot
+    groups = uncoupled_groups(M, K)
+    split = _split_span(phi, groups) if len(groups) > 1 else None
+    if split is None:
+        lam, rot = scipy.linalg.eigh(phi.T @ K @ phi, phi.T @ M @ phi)
+        phi = phi @ rot
+    else:
+        B, owner = split
+        cols, lams = [], []
+        for k in np.unique(owner):
+            Bk = B[:, owner == k]
+            lam_k, rot_k = scipy.linalg.eigh(Bk.T @ K @ Bk, Bk.T @ M @ Bk)
+            cols.append(Bk @ rot_k)
+            lams.append(lam_k)
+        lam = np.concatenate(lams)
+        order = np.argsort(lam, kind="stable")
+        phi, lam = np.hstack(cols)[:, order], lam[order]
     tipvec = np.vstack([fe.tip, fe.tip_slopes]) @ phi
     sign = np.sign(tipvec[np.argmax(np.abs(tipvec), axis=0), np.arange(phi.shape[1])])
     return phi * np.where(sign == 0, 1.0, sign), np.sqrt(np.abs(lam)) * np.sign(lam)

@@ -82,3 +82,63 @@ def test_structural_damping_ratio_of_every_mode_at_rest_and_at_the_nominal_speed
         assert np.allclose(zeta, 0.03, rtol=1e-2), (omega, dict(zip(labels, zeta)))
     _, _, zeta = freqs(p, 0.5 * p.nominal_speed, 8, damped=True, with_damping=True)
     assert np.all((zeta > 0.03 / 1.6) & (zeta < 0.03 * 1.6)), zeta
+
+
+def _modal_blade(p, split=True):
+    """(basis, phi, M_e, K_e) of the modal blade of ``p``; split=False: the span not split into
+    the uncoupled groups (the eigenvectors of the whole pencil, as before the split)."""
+    from unittest import mock
+
+    from rotor_fmu import basis as basis_module
+    from rotor_fmu.rotor import fe_blade_model, modal_basis
+    fe = basis_module.fe_basis(p)
+    model = fe_blade_model(p, fe)
+    with mock.patch.object(basis_module, "_split_span", (lambda U, groups: None) if not split
+                           else basis_module._split_span):
+        b, phi = modal_basis(p, fe, model)
+    nh = model.n_hinge
+    M, K = model.blade_matrices(p.basis_speed)
+    return b, phi, M[nh:, nh:], K[nh:, nh:]
+
+
+@pytest.mark.parametrize("scene", ["paper", "5 modes", "equal bending stiffness", "kane"])
+def test_modal_directions_pure_in_the_uncoupled_groups(scene):
+    """The untwisted blade's (K, M) do not couple its axial, lag, flap and torsion motions: each
+    direction of the modal basis lies in one of them with exact zeros elsewhere (so S, R and H have
+    structural zeros the kernel skips), spans what the whole pencil's eigenvectors span (to their
+    numerical residue: 1e-10 on the paper blade, 3e-9 with equal bending stiffnesses, 1e-6 on Kane's
+    blade with its flap 1e4 times stiffer), has the same frequencies and stays orthonormal in the mass."""
+    from rotor_fmu.basis import uncoupled_groups
+    from rotor_fmu.scenarios import kane_parameters
+    p = {"paper": RotorParameters, "5 modes": lambda: RotorParameters(n_modes=5),
+         "equal bending stiffness": lambda: RotorParameters(EI_lag=1.0e6, EI_flap=1.0e6),
+         "kane": kane_parameters}[scene]()
+    b, phi, M, K = _modal_blade(p)
+    groups = uncoupled_groups(M, K)
+    assert len(groups) == (3 if scene == "kane" else 4)   # Kane's blade has no torsion coordinates
+    owner = np.array([[np.any(phi[rows, j] != 0) for rows in groups] for j in range(phi.shape[1])])
+    assert np.all(owner.sum(axis=1) == 1), owner
+    b0, phi0, _, _ = _modal_blade(p, split=False)
+    assert phi.shape == phi0.shape
+    # span(phi0) inside span(phi): the mass-weighted residue of the projection
+    resid = phi0 - phi @ np.linalg.solve(phi.T @ M @ phi, phi.T @ M @ phi0)
+    assert np.sqrt(np.max(np.einsum("ij,ik,kj->j", resid, M, resid))) < 1e-5
+    assert np.allclose(b.frequencies, b0.frequencies, rtol=1e-8)
+    assert np.allclose(phi.T @ M @ phi, np.eye(phi.shape[1]), atol=1e-12)
+    # the foreshortening couples only the slopes of one bending plane: H is zero between groups
+    g_of = owner.argmax(axis=1)
+    cross = g_of[:, None] != g_of[None, :]
+    assert np.all(b.H[:, cross] == 0.0)
+    assert not np.all(b0.H[:, cross] == 0.0)    # the eigenvectors of the whole pencil mix at round-off
+
+
+def test_split_span_refuses_a_span_that_mixes_the_groups():
+    """A span whose shapes mix two uncoupled groups for real is not split (its eigenvectors then
+    mix them too)."""
+    from rotor_fmu.basis import _split_span
+    groups = [np.array([0, 1]), np.array([2, 3])]
+    U = np.linalg.qr(np.array([[1.0, 0.0], [0.0, 1.0], [0.5, 0.0], [0.0, 0.0]]))[0]
+    assert _split_span(U, groups) is None
+    pure = np.linalg.qr(np.array([[1.0, 0.0], [0.3, 0.0], [0.0, 1.0], [0.0, 0.2]]))[0]
+    B, owner = _split_span(pure, groups)
+    assert list(owner) == [0, 1] and np.all(B[2:, 0] == 0) and np.all(B[:2, 1] == 0)
