@@ -70,13 +70,22 @@ static void plan_free(sparse_plan *pl)
 }
 
 /* nz(ctx, j, k): whether the sum's term j is structurally nonzero at entry k */
-static sparse_plan *plan_new(int n, size_t len, int maxw, int (*nz)(const void *, int, size_t), const void *ctx)
+static int block_width(size_t k, size_t row, int maxw)
+{
+    size_t at = k % row;
+    /* maxw 16: blocks of 16, 4, 1 (combine2); 8: of 8, 4, 1 (the point sums) */
+    return maxw == 16 && at + 16 <= row ? 16 : maxw == 8 && at + 8 <= row ? 8 : maxw >= 4 && at + 4 <= row ? 4 : 1;
+}
+
+/* len entries in rows of ``row`` (a block never spans two rows: each row of H eta is one coordinate,
+ * and a block inside it lists only the coordinates that row couples to) */
+static sparse_plan *plan_new(int n, size_t len, size_t row, int maxw, int (*nz)(const void *, int, size_t),
+                             const void *ctx)
 {
     sparse_plan *pl = calloc(1, sizeof *pl);
     if (!pl) return NULL;
     size_t nblk = 0;
-    for (size_t k = 0; k < len; nblk++)
-        k += maxw >= 16 && k + 16 <= len ? 16 : maxw >= 4 && k + 4 <= len ? 4 : 1;
+    for (size_t k = 0; k < len; nblk++) k += block_width(k, row, maxw);
     pl->start = malloc(sizeof(int32_t) * (nblk + 1));
     pl->len = malloc(sizeof(int32_t) * (nblk + 1));
     pl->off = malloc(sizeof(int32_t) * (nblk + 1));
@@ -85,7 +94,7 @@ static sparse_plan *plan_new(int n, size_t len, int maxw, int (*nz)(const void *
     size_t k0 = 0, used = 0;
     int b = 0;
     while (k0 < len) {
-        int w = maxw >= 16 && k0 + 16 <= len ? 16 : maxw >= 4 && k0 + 4 <= len ? 4 : 1;
+        int w = block_width(k0, row, maxw);
         pl->start[b] = (int32_t)k0;
         pl->len[b] = w;
         pl->off[b] = (int32_t)used;
@@ -131,8 +140,18 @@ struct rk_model {
     double *mS1, *mS2, msum;                        /* (n) sum_g m_g S_y, S_z; sum_g m_g (elastic hub) */
     /* the structural zeros of the basis (sparse for finite-element blades, none for modal ones):
      * which coordinates enter each block of the sums, and each coordinate's range of points */
-    sparse_plan *plan_H, *plan_R[3], *plan_pts;     /* H eta (n g), R_a eta (g), the point sums (g) */
+    sparse_plan *plan_H, *plan_R[3], *plan_p[3];    /* H eta (n g), R_a eta (g), the point sums of axis a (g) */
     int32_t *xlo, *xhi;                             /* X_i nonzero on [xlo, xhi) */
+    uint8_t *smask, *rmask;                         /* (n) bit a: S_a,i (X_i for a = 0) / R_a,i nonzero somewhere */
+    int32_t *xlist, nx;                             /* the nx coordinates whose X_i is nonzero somewhere */
+    int full_ranges;                                /* every X_i, S_y,i, S_z,i nonzero on all points or none (modal) */
+    /* the turned inertia from the rotation invariants C_ab = sum_g w_g R_a,g^T R_b,g (rotary), restricted
+     * to the coordinates rj[a] whose R_a is nonzero somewhere (nrj[a] of them): Crot[3a + b] is
+     * (nrj[a], nrj[b]) row-major; uab (9 n) scratch for C_ab eta.  rot_inv: cheaper than the sums over
+     * the points (a modal basis; not a finite-element one, whose R is sparse along the span) */
+    int rot_inv, nrj[3];
+    int32_t *rj[3];
+    double *Crot[9], *uab;
     int32_t *ylo, *yhi;                             /* X_i, S_y,i or S_z,i nonzero on [ylo, yhi) */
     int32_t *rlo, *rhi;                             /* R_i (any axis) nonzero on [rlo, rhi) */
     /* quasi-steady aerodynamics and the elastic hub (see the section of that name) */
@@ -207,7 +226,8 @@ void rk_free(rk_model *m)
 {
     if (!m) return;
     plan_free(m->plan_H);
-    plan_free(m->plan_pts);
+    for (int a = 0; a < 3; a++) plan_free(m->plan_p[a]);
+    free(m->smask);
     for (int a = 0; a < 3; a++) plan_free(m->plan_R[a]);
     free(m->xlo);
     for (int i = 0; i < m->nblocks; i++) free(m->blocks[i]);
@@ -237,13 +257,13 @@ static int h_row(const rk_model *m, int j, size_t gi)
     return 0;
 }
 
-/* coordinate j enters the point sums of point gi: S_j (any axis) or row j of H_g */
+/* coordinate j enters the point sums of axis a at point gi: S_a,j, and for the x axis row j of H_g */
 static int nz_pts(const void *c, int j, size_t gi)
 {
-    const rk_model *m = ((const nz_ctx *)c)->m;
+    const nz_ctx *x = c;
+    const rk_model *m = x->m;
     size_t n = m->s.n, g = m->s.g;
-    for (int a = 0; a < 3; a++) if (m->ST[((size_t)a * n + j) * g + gi] != 0.0) return 1;
-    return h_row(m, j, gi);
+    return m->ST[((size_t)x->a * n + j) * g + gi] != 0.0 || (x->a == 0 && h_row(m, j, gi));
 }
 
 /* [lo, hi) covering the points where f(j, gi) holds (lo = hi = 0 if none) */
@@ -279,20 +299,79 @@ static int sparsity(rk_model *m)
 {
     int n = m->s.n, g = m->s.g;
     nz_ctx c = {m, 0};
-    m->plan_H = plan_new(n, (size_t)n * g, 16, nz_H, &c);
-    m->plan_pts = plan_new(n, (size_t)g, 4, nz_pts, &c);
+    m->plan_H = plan_new(n, (size_t)n * g, (size_t)n * g, 16, nz_H, &c);
     for (int a = 0; a < 3; a++) {
         nz_ctx ca = {m, a};
-        m->plan_R[a] = plan_new(n, (size_t)g, 16, nz_R, &ca);
+        m->plan_R[a] = plan_new(n, (size_t)g, (size_t)g, 16, nz_R, &ca);
+        m->plan_p[a] = plan_new(n, (size_t)g, (size_t)g, 8, nz_pts, &ca);
+        if (!m->plan_R[a] || !m->plan_p[a]) return 0;
     }
-    m->xlo = malloc(sizeof(int32_t) * (6 * (size_t)n + 1));
-    if (!m->plan_H || !m->plan_pts || !m->plan_R[0] || !m->plan_R[1] || !m->plan_R[2] || !m->xlo) return 0;
+    m->xlo = malloc(sizeof(int32_t) * (7 * (size_t)n + 1));
+    m->smask = malloc(2 * (size_t)n + 1);
+    if (!m->plan_H || !m->xlo || !m->smask) return 0;
     m->xhi = m->xlo + n; m->ylo = m->xhi + n; m->yhi = m->ylo + n; m->rlo = m->yhi + n; m->rhi = m->rlo + n;
+    m->xlist = m->rhi + n;
+    m->rmask = m->smask + n;
+    m->nx = 0;
+    m->full_ranges = 1;
     for (int j = 0; j < n; j++) {
         point_range(m, j, nz_X, m->xlo + j, m->xhi + j);
         point_range(m, j, nz_Y, m->ylo + j, m->yhi + j);
         point_range(m, j, nz_Rany, m->rlo + j, m->rhi + j);
+        uint8_t sm = 0, rm = 0;
+        for (int gi = 0; gi < g; gi++) {
+            if (nz_X(m, j, (size_t)gi)) sm |= 1;
+            for (int a = 1; a < 3; a++) if (m->ST[((size_t)a * n + j) * g + gi] != 0.0) sm |= (uint8_t)(1 << a);
+            for (int a = 0; a < 3; a++) if (m->RT[((size_t)a * n + j) * g + gi] != 0.0) rm |= (uint8_t)(1 << a);
+        }
+        m->smask[j] = sm;
+        m->rmask[j] = rm;
+        if (sm & 1) m->xlist[m->nx++] = j;
+        int yl = m->yhi[j] - m->ylo[j], xl = m->xhi[j] - m->xlo[j];
+        if ((yl != 0 && yl != g) || (xl != 0 && xl != g)) m->full_ranges = 0;
     }
+    return 1;
+}
+
+/* C_ab = sum_g w_g R_a,g^T R_b,g on the coordinates each axis has (rotary's rot_inv), and whether
+ * they are cheaper than the point sums: sum_ab nrj[a] nrj[b] multiply-adds for the nine C_ab eta,
+ * against two per nonzero of R (R eta, R eta') and 18 g (the sums of M2 and M2') plus the 3 g of
+ * P^T theta and the Q_e sums over the nonzeros; 0 if out of memory */
+static int rotation_invariants(rk_model *m)
+{
+    int n = m->s.n, g = m->s.g, tot = 0;
+    size_t gs = (size_t)g, nnz = 0;
+    m->rot_inv = 0;
+    if (!m->s.turning || n == 0) return 1;
+    int32_t *idx = (int32_t *)alloc(m, 3 * (size_t)n);   /* 3 n int32 in 3 n doubles */
+    if (!idx) return 0;
+    for (int a = 0; a < 3; a++) {
+        m->rj[a] = idx + (size_t)a * n;
+        m->nrj[a] = 0;
+        for (int j = 0; j < n; j++) {
+            if (m->rmask[j] & (1 << a)) m->rj[a][m->nrj[a]++] = j;
+            for (int gi = 0; gi < g; gi++) nnz += m->RT[((size_t)a * n + j) * gs + gi] != 0.0;
+        }
+        tot += m->nrj[a];
+    }
+    size_t inv_cost = (size_t)tot * tot, pts_cost = 3 * nnz + 21 * gs;
+    if (inv_cost >= pts_cost) return 1;
+    m->uab = alloc(m, 10 * (size_t)n);   /* and Q_e's share (n) after the nine C_ab eta */
+    if (!m->uab) return 0;
+    for (int a = 0; a < 3; a++)
+        for (int b = 0; b < 3; b++) {
+            double *C = m->Crot[3 * a + b] = alloc(m, (size_t)m->nrj[a] * m->nrj[b]);
+            if (!C) return 0;
+            for (int r = 0; r < m->nrj[a]; r++)
+                for (int c = 0; c < m->nrj[b]; c++) {
+                    const double *Ra = m->RT + ((size_t)a * n + m->rj[a][r]) * gs;
+                    const double *Rb = m->RT + ((size_t)b * n + m->rj[b][c]) * gs;
+                    double x = 0.0;
+                    for (int gi = 0; gi < g; gi++) x += m->s.weight[gi] * Ra[gi] * Rb[gi];
+                    C[(size_t)r * m->nrj[b] + c] = x;
+                }
+        }
+    m->rot_inv = 1;
     return 1;
 }
 
@@ -422,6 +501,7 @@ rk_model *rk_new(const rk_spec *spec)
         m->mS1[j] = y; m->mS2[j] = z;
     }
     if (!sparsity(m)) { rk_free(m); return NULL; }
+    if (!rotation_invariants(m)) { rk_free(m); return NULL; }
     return m;
 }
 
@@ -482,6 +562,37 @@ static inline __attribute__((always_inline)) double dot3n(const double *restrict
     double x = hsum4(s0 + s1 + s2);
     for (; r < n; r++) x += a0[r] * b0[r] + a1[r] * b1[r] + a2[r] * b2[r];
     return x;
+}
+
+/* dot3n over the rows that mask says are nonzero (bit a: a_a); the others would add exact zeros */
+static inline __attribute__((always_inline)) double dot3n_m(const double *restrict a0, const double *restrict b0,
+                                                            const double *restrict a1, const double *restrict b1,
+                                                            const double *restrict a2, const double *restrict b2,
+                                                            int n, const int mask)
+{
+    v4d s0 = {0, 0, 0, 0}, s1 = s0, s2 = s0;
+    int r = 0;
+    for (; r + 4 <= n; r += 4) {
+        if (mask & 1) s0 += load4(a0 + r) * load4(b0 + r);
+        if (mask & 2) s1 += load4(a1 + r) * load4(b1 + r);
+        if (mask & 4) s2 += load4(a2 + r) * load4(b2 + r);
+    }
+    double x = hsum4(s0 + s1 + s2);
+    for (; r < n; r++)
+        x += ((mask & 1) ? a0[r] * b0[r] : 0.0) + ((mask & 2) ? a1[r] * b1[r] : 0.0) + ((mask & 4) ? a2[r] * b2[r] : 0.0);
+    return x;
+}
+static inline __attribute__((always_inline)) double dot3n_rows(const double *a0, const double *b0, const double *a1,
+                                                               const double *b1, const double *a2, const double *b2,
+                                                               int n, int mask)
+{
+    switch (mask & 7) {
+    case 1: return dot3n_m(a0, b0, a1, b1, a2, b2, n, 1);
+    case 2: return dot3n_m(a0, b0, a1, b1, a2, b2, n, 2);
+    case 4: return dot3n_m(a0, b0, a1, b1, a2, b2, n, 4);
+    case 0: return 0.0;
+    default: return dot3n(a0, b0, a1, b1, a2, b2, n);
+    }
 }
 
 /* skew(c)[i][k] = sum_j c_j eps_ijk : skew(c) s = c x s */
@@ -593,45 +704,90 @@ static inline __attribute__((always_inline)) void combine2(const double *restric
 }
 
 /* point_kinematics' sums at the points gi0 .. gi0 + w - 1 (w = 4 or 1) over the coordinates
- * J(0) .. J(nj - 1) */
-#define POINT_BLOCK(J, nj)                                                                           \
+ * J(0) .. J(nj - 1) of the axis plan: PX_BLOCK the x axis (S_x and the foreshortening), PA_BLOCK the
+ * y or z axis A.  A coordinate outside an axis' plan adds exact zeros to that axis' sums, so the sums
+ * are those over every coordinate, in the same order */
+#define PX_BLOCK(J, nj)                                                                              \
     do {                                                                                             \
-        if (w == 4) {                                                                                \
-            v4d a0 = load4(p->x + gi0), z = {0, 0, 0, 0}, a1 = z, a2 = z, b0 = z, b1 = z, b2 = z, c = z; \
+        if (w == 8) {                                                                                \
+            v4d a0 = load4(p->x + gi0), a4 = load4(p->x + gi0 + 4), z = {0, 0, 0, 0};                \
+            v4d b0 = z, b4 = z, c = z, c4 = z;                                                       \
             for (int t = 0; t < (nj); t++) {                                                         \
                 int j = (J);                                                                         \
-                const double *S0 = m->ST + (size_t)j * g + gi0, *S1 = S0 + gn, *S2 = S1 + gn;        \
+                const double *hej = HE + (size_t)j * g + gi0, *hdj = HD + (size_t)j * g + gi0;       \
+                const double *sj = m->ST + (size_t)j * g + gi0;                                      \
+                double *Xj = X + (size_t)j * g + gi0;                                                \
+                double e = eta[j], ed = etad[j];                                                     \
+                v4d he = load4(hej), x0 = load4(sj), he4 = load4(hej + 4), x4 = load4(sj + 4);      \
+                a0 += e * (x0 - 0.5 * he); a4 += e * (x4 - 0.5 * he4);                               \
+                b0 += ed * (x0 - he); b4 += ed * (x4 - he4);                                         \
+                c += ed * load4(hdj); c4 += ed * load4(hdj + 4);                                     \
+                store4(Xj, x0 - he); store4(Xj + 4, x4 - he4);                                       \
+            }                                                                                        \
+            store4(s0 + gi0, a0); store4(d0 + gi0, b0); store4(hdd + gi0, c);                        \
+            store4(s0 + gi0 + 4, a4); store4(d0 + gi0 + 4, b4); store4(hdd + gi0 + 4, c4);           \
+        } else if (w == 4) {                                                                         \
+            v4d a0 = load4(p->x + gi0), z = {0, 0, 0, 0}, b0 = z, c = z;                             \
+            for (int t = 0; t < (nj); t++) {                                                         \
+                int j = (J);                                                                         \
                 v4d he = load4(HE + (size_t)j * g + gi0), hd = load4(HD + (size_t)j * g + gi0);      \
-                v4d x0 = load4(S0), x1 = load4(S1), x2 = load4(S2);                                  \
+                v4d x0 = load4(m->ST + (size_t)j * g + gi0);                                         \
                 double e = eta[j], ed = etad[j];                                                     \
                 a0 += e * (x0 - 0.5 * he);                                                           \
-                a1 += e * x1;                                                                        \
-                a2 += e * x2;                                                                        \
                 b0 += ed * (x0 - he);                                                                \
-                b1 += ed * x1;                                                                       \
-                b2 += ed * x2;                                                                       \
                 c += ed * hd;                                                                        \
                 store4(X + (size_t)j * g + gi0, x0 - he);                                            \
             }                                                                                        \
-            store4(s0 + gi0, a0); store4(s1 + gi0, a1); store4(s2 + gi0, a2);                        \
-            store4(d0 + gi0, b0); store4(d1 + gi0, b1); store4(d2 + gi0, b2); store4(hdd + gi0, c);  \
+            store4(s0 + gi0, a0); store4(d0 + gi0, b0); store4(hdd + gi0, c);                        \
         } else {                                                                                     \
             int gi = gi0;                                                                            \
-            double a0 = p->x[gi], a1 = 0.0, a2 = 0.0, b0 = 0.0, b1 = 0.0, b2 = 0.0, c = 0.0;         \
+            double a0 = p->x[gi], b0 = 0.0, c = 0.0;                                                 \
             for (int t = 0; t < (nj); t++) {                                                         \
                 int j = (J);                                                                         \
-                const double *S0 = m->ST + (size_t)j * g, *S1 = S0 + gn, *S2 = S1 + gn;              \
-                double he = HE[(size_t)j * g + gi], e = eta[j], ed = etad[j];                        \
-                a0 += e * (S0[gi] - 0.5 * he);                                                       \
-                a1 += e * S1[gi];                                                                    \
-                a2 += e * S2[gi];                                                                    \
-                b0 += ed * (S0[gi] - he);                                                            \
-                b1 += ed * S1[gi];                                                                   \
-                b2 += ed * S2[gi];                                                                   \
+                double x0 = m->ST[(size_t)j * g + gi], he = HE[(size_t)j * g + gi];                  \
+                double e = eta[j], ed = etad[j];                                                     \
+                a0 += e * (x0 - 0.5 * he);                                                           \
+                b0 += ed * (x0 - he);                                                                \
                 c += ed * HD[(size_t)j * g + gi];                                                    \
-                X[(size_t)j * g + gi] = S0[gi] - he;                                                 \
+                X[(size_t)j * g + gi] = x0 - he;                                                     \
             }                                                                                        \
-            s0[gi] = a0; s1[gi] = a1; s2[gi] = a2; d0[gi] = b0; d1[gi] = b1; d2[gi] = b2; hdd[gi] = c; \
+            s0[gi] = a0; d0[gi] = b0; hdd[gi] = c;                                                   \
+        }                                                                                            \
+    } while (0)
+
+#define PA_BLOCK(J, nj, A, sa, da)                                                                   \
+    do {                                                                                             \
+        const double *SA = m->ST + (size_t)(A) * gn;                                                 \
+        if (w == 8) {                                                                                \
+            v4d a1 = {0, 0, 0, 0}, b1 = a1, a5 = a1, b5 = a1;                                        \
+            for (int t = 0; t < (nj); t++) {                                                         \
+                int j = (J);                                                                         \
+                const double *sj = SA + (size_t)j * g + gi0;                                         \
+                v4d x1 = load4(sj), x5 = load4(sj + 4);                                              \
+                double e = eta[j], ed = etad[j];                                                     \
+                a1 += e * x1; a5 += e * x5;                                                          \
+                b1 += ed * x1; b5 += ed * x5;                                                        \
+            }                                                                                        \
+            store4((sa) + gi0, a1); store4((da) + gi0, b1);                                          \
+            store4((sa) + gi0 + 4, a5); store4((da) + gi0 + 4, b5);                                  \
+        } else if (w == 4) {                                                                         \
+            v4d a1 = {0, 0, 0, 0}, b1 = a1;                                                          \
+            for (int t = 0; t < (nj); t++) {                                                         \
+                int j = (J);                                                                         \
+                v4d x1 = load4(SA + (size_t)j * g + gi0);                                            \
+                a1 += eta[j] * x1;                                                                   \
+                b1 += etad[j] * x1;                                                                  \
+            }                                                                                        \
+            store4((sa) + gi0, a1); store4((da) + gi0, b1);                                          \
+        } else {                                                                                     \
+            double a1 = 0.0, b1 = 0.0;                                                               \
+            for (int t = 0; t < (nj); t++) {                                                         \
+                int j = (J);                                                                         \
+                double x1 = SA[(size_t)j * g + gi0];                                                 \
+                a1 += eta[j] * x1;                                                                   \
+                b1 += etad[j] * x1;                                                                  \
+            }                                                                                        \
+            (sa)[gi0] = a1; (da)[gi0] = b1;                                                          \
         }                                                                                            \
     } while (0)
 
@@ -648,18 +804,19 @@ RK_HOT RK_CONTRACT static void point_kinematics(rk_model *m, const double *kn, d
     double *restrict d0 = m->sd3, *restrict d1 = d0 + g, *restrict d2 = d1 + g, *restrict hdd = m->hdd;
     double *restrict X = m->X;
     /* s = x + S eta - 1/2 eta^T H eta, s' = (S - H eta) eta', eta'^T H eta' and X = S_x - H eta: four
-     * points at a time with the seven sums over the coordinates in vector registers (the order of
-     * j kept), over the coordinates that enter those points (plan_pts; X is zero elsewhere, as
-     * the buffers were allocated, and stays so) */
-    const sparse_plan *pl = m->plan_pts;
-    for (int blk = 0; blk < pl->nblk; blk++) {
-        int gi0 = pl->start[blk], w = pl->len[blk];
-        if (pl->dense) {
-            POINT_BLOCK(t, n);
-        } else {
-            const int32_t *jl = pl->j + pl->off[blk];
-            POINT_BLOCK(jl[t], pl->off[blk + 1] - pl->off[blk]);
-        }
+     * points at a time with the sums over the coordinates in vector registers (the order of j kept),
+     * each axis over the coordinates that enter it at those points (plan_p; X is zero elsewhere, as
+     * the buffers were allocated, and stays so: a modal basis of pure directions has no x entries
+     * for its torsion modes, and a lag mode no flap entries) */
+    const sparse_plan *px = m->plan_p[0], *py = m->plan_p[1], *pz = m->plan_p[2];
+    for (int blk = 0; blk < px->nblk; blk++) {
+        int gi0 = px->start[blk], w = px->len[blk];
+        if (px->dense) PX_BLOCK(t, n);
+        else PX_BLOCK(px->j[px->off[blk] + t], px->off[blk + 1] - px->off[blk]);
+        if (py->dense) PA_BLOCK(t, n, 1, s1, d1);
+        else PA_BLOCK(py->j[py->off[blk] + t], py->off[blk + 1] - py->off[blk], 1, s1, d1);
+        if (pz->dense) PA_BLOCK(t, n, 2, s2, d2);
+        else PA_BLOCK(pz->j[pz->off[blk] + t], pz->off[blk + 1] - pz->off[blk], 2, s2, d2);
     }
     for (int c = 0; c < nh1; c++) {
         const double *k = kn + 3 * m->lrows[c];
@@ -795,9 +952,34 @@ RK_HOT RK_CONTRACT static void rotary(rk_model *m, int b, const double *kn, doub
         for (int j = 0; j < n; j++) { x += eta[j] * wR[a * n + j]; y += etad[j] * wR[a * n + j]; }
         m1[a] = x; m1d[a] = y;
     }
-    /* section rotations theta_g = R_g eta, theta'_g = R_g eta' over the g points */
     size_t gs = (size_t)g;
     double *restrict th = m->th3, *restrict thd = m->thd3;
+    if (m->rot_inv) {
+        /* u_ab = C_ab eta; with theta_a = R_a eta: M2_ac = sum_g w theta_c theta_a = eta . u_ca and
+         * M2d0_ac = sum_g w theta_c theta'_a = eta' . u_ac (over the coordinates of the first axis) */
+        for (int a = 0; a < 3; a++)
+            for (int c = 0; c < 3; c++) {
+                const double *C = m->Crot[3 * a + c];
+                const int32_t *jc = m->rj[c];
+                int na = m->nrj[a], nk = m->nrj[c];
+                double *u = m->uab + (size_t)(3 * a + c) * n;
+                for (int r = 0; r < na; r++) {
+                    double x = 0.0;
+                    for (int k = 0; k < nk; k++) x += C[(size_t)r * nk + k] * eta[jc[k]];
+                    u[r] = x;
+                }
+            }
+        for (int a = 0; a < 3; a++)
+            for (int c = 0; c < 3; c++) {
+                const double *uca = m->uab + (size_t)(3 * c + a) * n, *uac = m->uab + (size_t)(3 * a + c) * n;
+                double x = 0.0, y = 0.0;
+                for (int r = 0; r < m->nrj[c]; r++) x += eta[m->rj[c][r]] * uca[r];
+                for (int r = 0; r < m->nrj[a]; r++) y += etad[m->rj[a][r]] * uac[r];
+                M2[3 * a + c] = x;
+                M2d0[3 * a + c] = y;
+            }
+    } else {
+    /* section rotations theta_g = R_g eta, theta'_g = R_g eta' over the g points */
     for (int a = 0; a < 3; a++)
         combine2(m->RT + (size_t)a * n * gs, gs, m->plan_R[a], eta, etad, th + a * gs, thd + a * gs);
     {
@@ -812,6 +994,7 @@ RK_HOT RK_CONTRACT static void rotary(rk_model *m, int b, const double *kn, doub
                 M2[3 * a + c] = dotn(wt + c * gs, th + a * gs, g);
                 M2d0[3 * a + c] = dotn(wt + c * gs, thd + a * gs, g);
             }
+    }
     }
     for (int a = 0; a < 3; a++)
         for (int c = 0; c < 3; c++) M2d[3 * a + c] = M2d0[3 * a + c] + M2d0[3 * c + a];
@@ -835,7 +1018,23 @@ RK_HOT RK_CONTRACT static void rotary(rk_model *m, int b, const double *kn, doub
         }
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++) P[3 * i + j] -= 0.5 * (cr[3 * i + j] + cr[3 * j + i]);
-    /* w_g P^T theta_g, in th (no longer needed after M2), then Q_e += sum_g R_g^T (w_g P^T theta_g) */
+    /* Q_e += sum_g R_g^T (w_g P^T theta_g): from the invariants, sum_ab P_ba (C_ab eta) on the coordinates
+     * of axis a; else w_g P^T theta_g in th (no longer needed after M2), then the sums over the points */
+    if (m->rot_inv) {
+        double *qe = m->uab + 9 * (size_t)n;
+        for (int j = 0; j < n; j++) qe[j] = 0.0;
+        for (int a = 0; a < 3; a++)
+            for (int r = 0; r < m->nrj[a]; r++) {
+                const double *u = m->uab + (size_t)(3 * a) * n + r;
+                qe[m->rj[a][r]] += P[a] * u[0] + P[3 + a] * u[n] + P[6 + a] * u[2 * (size_t)n];
+            }
+        for (int j = 0; j < n; j++) {
+            double x = 0.0;
+            for (int a = 0; a < 3; a++) x += cc[a] * wR[a * n + j];
+            Q[nh1 + j] -= x;
+        }
+        for (int j = 0; j < n; j++) Q[nh1 + j] += qe[j];
+    } else {
     {
         const double *restrict w = p->weight;
         double *restrict t0 = th, *restrict t1 = th + gs, *restrict t2 = th + 2 * gs;
@@ -855,7 +1054,9 @@ RK_HOT RK_CONTRACT static void rotary(rk_model *m, int b, const double *kn, doub
     for (int j = 0; j < n; j++) {
         const double *R0 = m->RT + (size_t)j * gs, *R1 = R0 + (size_t)n * gs, *R2 = R1 + (size_t)n * gs;
         int lo = m->rlo[j], len = m->rhi[j] - lo;     /* the points where R_j is nonzero */
-        Q[nh1 + j] += dot3n(R0 + lo, th + lo, R1 + lo, th + gs + lo, R2 + lo, th + 2 * gs + lo, len);
+        Q[nh1 + j] += dot3n_rows(R0 + lo, th + lo, R1 + lo, th + gs + lo, R2 + lo, th + 2 * gs + lo, len,
+                                 m->rmask[j]);
+    }
     }
     double GA[3][3];
     for (int c = 0; c < nh1; c++) matvec3(A, Gh[c], GA[c]);   /* A symmetric? use A^T G: (G A G^T)_ij = G_i . A G_j */
@@ -1259,34 +1460,80 @@ static void solve_elastic_hub(rk_model *m, const double *u, const double *q, con
 
 /* For one elastic coordinate j, over its points lo .. lo + len - 1: out[c] = sum_g mL_c . (X_j, S_y,j, S_z,j)
  * for the hub columns c < nh1 (M_he), out[3] = sum_g F . (X_j, S_y,j, S_z,j) (Q_e); one pass, the
- * coordinate's three rows loaded once for the four sums */
+ * coordinate's rows loaded once for the four sums.  mask (a constant: the switch of row_sums
+ * compiles one version per mask): the rows that are nonzero somewhere (bit 0 X_j, 1 S_y,j, 2 S_z,j);
+ * the others would add exact zeros */
 static inline __attribute__((always_inline)) void elastic_row_sums(const double *mLh, size_t gs, int nh1,
                                                                    const double *F0, const double *F1,
                                                                    const double *F2, const double *x0,
                                                                    const double *x1, const double *x2, int lo,
-                                                                   int len, double *out)
+                                                                   int len, const int mask, double *out)
 {
     const double *L[3][3];
     for (int c = 0; c < 3; c++)
         for (int a = 0; a < 3; a++) L[c][a] = mLh + ((size_t)(c < nh1 ? c : 0) * 3 + a) * gs + lo;
     F0 += lo; F1 += lo; F2 += lo;
+    const int r0 = mask & 1, r1 = mask & 2, r2 = mask & 4;
     v4d z = {0, 0, 0, 0}, s0 = z, s1 = z, s2 = z, sq = z;
     int r = 0;
     for (; r + 4 <= len; r += 4) {
-        v4d y0 = load4(x0 + r), y1 = load4(x1 + r), y2 = load4(x2 + r);
-        sq += y0 * load4(F0 + r); sq += y1 * load4(F1 + r); sq += y2 * load4(F2 + r);
-        s0 += y0 * load4(L[0][0] + r); s0 += y1 * load4(L[0][1] + r); s0 += y2 * load4(L[0][2] + r);
-        s1 += y0 * load4(L[1][0] + r); s1 += y1 * load4(L[1][1] + r); s1 += y2 * load4(L[1][2] + r);
-        s2 += y0 * load4(L[2][0] + r); s2 += y1 * load4(L[2][1] + r); s2 += y2 * load4(L[2][2] + r);
+        v4d y0 = z, y1 = z, y2 = z;
+        if (r0) y0 = load4(x0 + r);
+        if (r1) y1 = load4(x1 + r);
+        if (r2) y2 = load4(x2 + r);
+        if (r0) sq += y0 * load4(F0 + r);
+        if (r1) sq += y1 * load4(F1 + r);
+        if (r2) sq += y2 * load4(F2 + r);
+        if (r0) s0 += y0 * load4(L[0][0] + r);
+        if (r1) s0 += y1 * load4(L[0][1] + r);
+        if (r2) s0 += y2 * load4(L[0][2] + r);
+        if (r0) s1 += y0 * load4(L[1][0] + r);
+        if (r1) s1 += y1 * load4(L[1][1] + r);
+        if (r2) s1 += y2 * load4(L[1][2] + r);
+        if (r0) s2 += y0 * load4(L[2][0] + r);
+        if (r1) s2 += y1 * load4(L[2][1] + r);
+        if (r2) s2 += y2 * load4(L[2][2] + r);
     }
     double t0 = hsum4(s0), t1 = hsum4(s1), t2 = hsum4(s2), tq = hsum4(sq);
     for (; r < len; r++) {
-        tq += x0[r] * F0[r] + x1[r] * F1[r] + x2[r] * F2[r];
-        t0 += x0[r] * L[0][0][r] + x1[r] * L[0][1][r] + x2[r] * L[0][2][r];
-        t1 += x0[r] * L[1][0][r] + x1[r] * L[1][1][r] + x2[r] * L[1][2][r];
-        t2 += x0[r] * L[2][0][r] + x1[r] * L[2][1][r] + x2[r] * L[2][2][r];
+        double a0 = r0 ? x0[r] : 0.0, a1 = r1 ? x1[r] : 0.0, a2 = r2 ? x2[r] : 0.0;
+        tq += (r0 ? a0 * F0[r] : 0.0) + (r1 ? a1 * F1[r] : 0.0) + (r2 ? a2 * F2[r] : 0.0);
+        t0 += (r0 ? a0 * L[0][0][r] : 0.0) + (r1 ? a1 * L[0][1][r] : 0.0) + (r2 ? a2 * L[0][2][r] : 0.0);
+        t1 += (r0 ? a0 * L[1][0][r] : 0.0) + (r1 ? a1 * L[1][1][r] : 0.0) + (r2 ? a2 * L[1][2][r] : 0.0);
+        t2 += (r0 ? a0 * L[2][0][r] : 0.0) + (r1 ? a1 * L[2][1][r] : 0.0) + (r2 ? a2 * L[2][2][r] : 0.0);
     }
     out[0] = t0; out[1] = t1; out[2] = t2; out[3] = tq;
+}
+
+/* elastic_row_sums with its mask as a constant, one version per case */
+static inline __attribute__((always_inline)) void row_sums(const double *mLh, size_t gs, int nh1, const double *F0,
+                                                           const double *F1, const double *F2, const double *x0,
+                                                           const double *x1, const double *x2, int lo, int len,
+                                                           int mask, double *out)
+{
+#define ROW_SUMS_CASE(k) case k: elastic_row_sums(mLh, gs, nh1, F0, F1, F2, x0, x1, x2, lo, len, k, out); break
+    switch (mask & 7) {
+        ROW_SUMS_CASE(1); ROW_SUMS_CASE(2); ROW_SUMS_CASE(3); ROW_SUMS_CASE(4);
+        ROW_SUMS_CASE(5); ROW_SUMS_CASE(6); ROW_SUMS_CASE(7);
+        default: out[0] = out[1] = out[2] = out[3] = 0.0;
+    }
+#undef ROW_SUMS_CASE
+}
+
+/* out[k] = a . b_k over n entries for four rows b_k anywhere (dotn4's sums) */
+static inline __attribute__((always_inline)) void dotn4g(const double *restrict a, const double *b0,
+                                                         const double *b1, const double *b2, const double *b3,
+                                                         int n, double *out)
+{
+    v4d z = {0, 0, 0, 0}, s0 = z, s1 = z, s2 = z, s3 = z;
+    int r = 0;
+    for (; r + 4 <= n; r += 4) {
+        v4d x = load4(a + r);
+        s0 += x * load4(b0 + r); s1 += x * load4(b1 + r); s2 += x * load4(b2 + r); s3 += x * load4(b3 + r);
+    }
+    double t0 = hsum4(s0), t1 = hsum4(s1), t2 = hsum4(s2), t3 = hsum4(s3);
+    for (; r < n; r++) { t0 += a[r] * b0[r]; t1 += a[r] * b1[r]; t2 += a[r] * b2[r]; t3 += a[r] * b3[r]; }
+    out[0] = t0; out[1] = t1; out[2] = t2; out[3] = t3;
 }
 
 /* M = sum_g m_g L^T L (upper triangle), Q = sum_g L^T F of blade_one; sparse: the elastic
@@ -1308,7 +1555,8 @@ static inline __attribute__((always_inline)) void mass_sums(rk_model *m, const d
 #pragma omp simd
             for (int gi = 0; gi < g; gi++) ml[gi] = mass[gi] * l[gi];
         }
-    for (int j = 0; j < n; j++) {
+    for (int t = 0; t < m->nx; t++) {   /* the others' m X_j stay zero, as allocated */
+        int j = m->xlist[t];
         const double *restrict x = m->X + j * gs;
         double *restrict mx = m->mX + j * gs;
 #pragma omp simd
@@ -1340,28 +1588,43 @@ static inline __attribute__((always_inline)) void mass_sums(rk_model *m, const d
         const double *S1 = m->ST + gn + i * gs, *S2 = S1 + gn, *xi = m->X + i * gs;
         int lo = sparse ? ylo[i] : 0, len = sparse ? yhi[i] - lo : g;
         double rs[4];
-        elastic_row_sums(m->mLh, gs, nh1, F0, F1, F2, xi + lo, S1 + lo, S2 + lo, lo, len, rs);
+        row_sums(m->mLh, gs, nh1, F0, F1, F2, xi + lo, S1 + lo, S2 + lo, lo, len, m->smask[i], rs);
         for (int c = 0; c < nh1; c++) M[c * nc + nh1 + i] = rs[c];
         Q[nh1 + i] = rs[3];
         const double *mxi = m->mX + i * gs;
-        int j = i;
-        if (!sparse)                           /* every point: four columns per pass over m X_i */
-            for (; j + 4 <= n; j += 4) {
-                double d4[4];
-                dotn4(mxi, m->X + j * gs, gs, g, d4);
-                for (int k = 0; k < 4; k++) M[(nh1 + i) * nc + nh1 + j + k] = d4[k] + m->Cyz[i * n + j + k];
+        if (sparse)
+            for (int j = i; j < n; j++) {      /* over the points where X_i and X_j are nonzero */
+                int l0 = xlo[i] > xlo[j] ? xlo[i] : xlo[j];
+                int l1 = xhi[i] < xhi[j] ? xhi[i] : xhi[j];
+                M[(nh1 + i) * nc + nh1 + j] = (l1 > l0 ? dotn(mxi + l0, m->X + j * gs + l0, l1 - l0) : 0.0)
+                                              + m->Cyz[i * n + j];
             }
-        for (; j < n; j++) {                   /* over the points where X_i and X_j are nonzero */
-            int l0 = !sparse ? 0 : xlo[i] > xlo[j] ? xlo[i] : xlo[j];
-            int l1 = !sparse ? g : xhi[i] < xhi[j] ? xhi[i] : xhi[j];
-            M[(nh1 + i) * nc + nh1 + j] = (l1 > l0 ? dotn(mxi + l0, m->X + j * gs + l0, l1 - l0) : 0.0)
-                                          + m->Cyz[i * n + j];
-        }
+        else                                   /* the products of m X_i and X_j follow below */
+            for (int j = i; j < n; j++) M[(nh1 + i) * nc + nh1 + j] = m->Cyz[i * n + j];
         if (nhub) {
             double mx = 0.0;
             for (int gi = 0; gi < g; gi++) mx += mxi[gi];
             for (int h = 0; h < nhub; h++)
                 M[(nh1 + i) * nc + ncb + h] = mx * Eh[h][0] + m->mS1[i] * Eh[h][1] + m->mS2[i] * Eh[h][2];
+        }
+    }
+    if (!sparse) {
+        /* every point: sum_g m X_i X_j for the coordinates whose X is nonzero (xlist, increasing),
+         * four columns per pass over m X_i; the other entries are Cyz alone */
+        const int32_t *xl = m->xlist;
+        int nx = m->nx;
+        for (int a = 0; a < nx; a++) {
+            int i = xl[a];
+            const double *mxi = m->mX + i * gs;
+            double *Mi = M + (size_t)(nh1 + i) * nc + nh1;
+            int b = a;
+            for (; b + 4 <= nx; b += 4) {
+                double d4[4];
+                dotn4g(mxi, m->X + xl[b] * gs, m->X + xl[b + 1] * gs, m->X + xl[b + 2] * gs, m->X + xl[b + 3] * gs,
+                       g, d4);
+                for (int k = 0; k < 4; k++) Mi[xl[b + k]] += d4[k];
+            }
+            for (; b < nx; b++) Mi[xl[b]] += dotn(mxi, m->X + xl[b] * gs, g);
         }
     }
     for (int h = 0; h < nhub; h++) {
@@ -1421,7 +1684,7 @@ RK_HOT RK_NOINLINE RK_CONTRACT static void blade_one(rk_model *m, int b, const d
      * products over the g points; the y, z rows of the elastic columns are the constant S,
      * whose elastic-elastic block is Cyz.  The elastic hub's columns are the inertial x, z
      * axes, the same at every point: their entries are sums over the points. */
-    if (m->plan_pts->dense) mass_sums(m, kn, M, Q, 0);
+    if (m->full_ranges) mass_sums(m, kn, M, Q, 0);
     else mass_sums(m, kn, M, Q, 1);
     for (int i = 0; i < nc; i++)
         for (int j = i + 1; j < nc; j++) M[j * nc + i] = M[i * nc + j];
