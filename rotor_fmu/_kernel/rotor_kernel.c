@@ -845,11 +845,12 @@ RK_HOT RK_CONTRACT static void point_kinematics(rk_model *m, const double *kn, d
         A1[gi] = t11 + t31 + 2.0 * t21 - c1;
         A2[gi] = t12 + t32 + 2.0 * t22 - c2;
     }
-    for (int gi = 0; gi < g; gi++) {
-        double *sp = m->sp + 3 * gi, *sd = m->sd + 3 * gi;
-        sp[0] = s0[gi]; sp[1] = s1[gi]; sp[2] = s2[gi];
-        sd[0] = d0[gi]; sd[1] = d1[gi]; sd[2] = d2[gi];
-    }
+    if (m->want_L || p->quasi_steady)   /* the outputs and the strip loads read s, s' by point */
+        for (int gi = 0; gi < g; gi++) {
+            double *sp = m->sp + 3 * gi, *sd = m->sd + 3 * gi;
+            sp[0] = s0[gi]; sp[1] = s1[gi]; sp[2] = s2[gi];
+            sd[0] = d0[gi]; sd[1] = d1[gi]; sd[2] = d2[gi];
+        }
     if (m->want_L) {
         for (int gi = 0; gi < g; gi++) {
             double *Lg = m->L + (size_t)gi * 3 * nc;
@@ -1675,10 +1676,11 @@ RK_HOT RK_NOINLINE RK_CONTRACT static void blade_one(rk_model *m, int b, const d
             const double *Fq = m->Fqs + (size_t)b * g * 3;
             for (int gi = 0; gi < g; gi++) { F0[gi] += Fq[3 * gi]; F1[gi] += Fq[3 * gi + 1]; F2[gi] += Fq[3 * gi + 2]; }
         }
-        for (int gi = 0; gi < g; gi++) {
-            double *F = m->F + 3 * gi;
-            F[0] = F0[gi]; F[1] = F1[gi]; F[2] = F2[gi];
-        }
+        if (m->want_L)                  /* kept for the outputs */
+            for (int gi = 0; gi < g; gi++) {
+                double *F = m->F + 3 * gi;
+                F[0] = F0[gi]; F[1] = F1[gi]; F[2] = F2[gi];
+            }
     }
     /* M = sum_g m_g L^T L (upper triangle, mirrored), Q = sum_g L^T F (blade_terms): dot
      * products over the g points; the y, z rows of the elastic columns are the constant S,
@@ -1724,11 +1726,20 @@ RK_HOT RK_NOINLINE RK_CONTRACT static void blade_one(rk_model *m, int b, const d
         /* v = omega x s + s' - beta' r e^_z, weighted by aero_w */
         double vel[3] = {0, 0, 0};
         const double *om = kn + K_OM;
-        for (int gi = 0; gi < g; gi++) {
-            double t[3];
-            crs(om, m->sp + 3 * gi, t);
-            double w = p->aero_w[gi];
-            for (int a = 0; a < 3; a++) vel[a] += w * (t[a] + m->sd[3 * gi + a] - betad * p->hub_radius * ez[a]);
+        if (m->pre_kin) {               /* the strip loads' kinematics, in the blade's slot */
+            for (int gi = 0; gi < g; gi++) {
+                double t[3];
+                crs(om, m->sp + 3 * gi, t);
+                double w = p->aero_w[gi];
+                for (int a = 0; a < 3; a++) vel[a] += w * (t[a] + m->sd[3 * gi + a] - betad * p->hub_radius * ez[a]);
+            }
+        } else {                        /* omega x sum w s + sum w s' - beta' r (sum w) e^_z */
+            const double *aw = p->aero_w;
+            double ws = 0.0, S[3], D[3], t[3];
+            for (int gi = 0; gi < g; gi++) ws += aw[gi];
+            for (int a = 0; a < 3; a++) { S[a] = dotn(aw, m->s3 + a * g, g); D[a] = dotn(aw, m->sd3 + a * g, g); }
+            crs(om, S, t);
+            for (int a = 0; a < 3; a++) vel[a] = (t[a] + D[a]) - betad * p->hub_radius * ws * ez[a];
         }
         if (m->nhub) {
             double ws = 0.0;
