@@ -319,7 +319,14 @@ class GeneralizedAlpha(Integrator):
     Newton converges or fails: it stops when the predicted distance to the solution,
     theta/(1 - theta) |dq|, is below ``newton_kappa`` in the error norm (theta the
     observed contraction), and fails on divergence, a non-finite residual or
-    ``max_iter`` iterations.  A failure is retried with a fresh iteration matrix, then
+    ``max_iter`` iterations.  Its first iterate is accepted without a second evaluation when
+    the contraction the same iteration matrix showed on an earlier step, theta_p (floored at
+    ``THETA_FLOOR``), predicts it within ``FIRST_ITERATE_SHARE`` of the local error of the last
+    step: theta_p/(1 - theta_p) |dq| <= FIRST_ITERATE_SHARE min(1, err_prev), so that the Newton
+    error stays a small share of the discretisation error the step makes anyway (a share of
+    the tolerance instead, as Hairer & Wanner's Radau5 accepts with FACCON, let it add up over
+    the long runs whose local errors are far below the tolerance: Kane's spin-up).  theta_p is
+    forgotten whenever the iteration matrix is formed or factorised again, and with the memory.  A failure is retried with a fresh iteration matrix, then
     with half the step (at most ``max_halvings`` times in a row); then StepFailure.
     Never is an unconverged iterate accepted.
 
@@ -335,6 +342,12 @@ class GeneralizedAlpha(Integrator):
 
     name = "generalized-alpha"
     adaptive = True
+
+    #: Newton's first iterate is accepted if the last contraction predicts it within this share of
+    #: the last step's local error (in the error norm)
+    FIRST_ITERATE_SHARE = 0.02
+    #: the contraction trusted for that prediction is at least this
+    THETA_FLOOR = 0.01
 
     def __init__(self, system, rho_inf=0.8, newton_kappa=0.03, max_iter=10, max_halvings=12,
                  max_rejections=20, **options):
@@ -358,7 +371,7 @@ class GeneralizedAlpha(Integrator):
         _check_finite(a, "acceleration at the start of the interval")
         h_next = self.memory["h_next"] if self.memory is not None else np.array(self.max_step)
         self.memory = dict(a=a, ab=a.copy(), powers=powers, a_prev=a.copy(), h_prev=np.array(0.0),
-                           h_next=np.array(h_next))
+                           h_next=np.array(h_next), theta=np.array(math.nan), err=np.array(math.nan))
 
     def _solve(self, t, q, v):
         self.n_eval += 1
@@ -378,6 +391,9 @@ class GeneralizedAlpha(Integrator):
         lu_h = memory.pop("lu_h", None)
         jac_speed = memory.pop("jac_speed", None)
         self.memory = {k: np.array(v) for k, v in memory.items()} if memory else None
+        if self.memory is not None:      # a memory from before the first-iterate rule: nothing known
+            self.memory.setdefault("theta", np.array(math.nan))
+            self.memory.setdefault("err", np.array(math.nan))
         if f_q is not None:
             self.jac = (np.array(f_q), np.array(f_v))
             self._factor(float(lu_h))
@@ -494,25 +510,29 @@ class GeneralizedAlpha(Integrator):
         # predictor: the acceleration extrapolated over the last step
         a_guess = a_n + (h / h_prev) * (a_n - mem["a_prev"]) if h_prev > 0 else a_n
         result = None
+        # the contraction of the iteration matrix on an earlier step and that step's local error
+        theta_p, err_p = float(mem.get("theta", math.nan)), float(mem.get("err", math.nan))
         if self.jac is not None and self._jacobian_stale(float(v[0])):
             self.jac = None
         for attempt in range(2):
             if self.jac is None or (attempt == 1 and not self._jac_fresh):
                 self._jacobian(t, q, v)
                 self._factor(h)
+                theta_p = math.nan
             elif attempt == 1:
                 break                     # a fresh iteration matrix failed too: shorten the step
             elif self._step_changed(h):
                 self._factor(h)
+                theta_p = math.nan
             result, reason = self._newton(t1, q, q_pred, v_pred, a_n, ab_n, h,
-                                          a_guess if attempt == 0 else a_n)
+                                          a_guess if attempt == 0 else a_n, theta_p, err_p)
             if result is not None:
                 break
             self._last_reason = f"Newton {reason}"
         self._jac_fresh = False
         if result is None:
             return ("newton", self._last_reason)
-        a1, ab1, q1, v1, P1, slow = result
+        a1, ab1, q1, v1, P1, slow, theta_seen = result
         # local error of the displacements, stiff components filtered by the iteration matrix
         import scipy.linalg
         est = self.error_constant * h * h * scipy.linalg.lu_solve(self.lu, ab1 - ab_n, check_finite=False)
@@ -528,11 +548,14 @@ class GeneralizedAlpha(Integrator):
         if slow:
             self.jac = None           # slow contraction: a new iteration matrix next step
         memory = dict(a=a1, ab=ab1, powers=P1, a_prev=a_n.copy(), h_prev=np.array(h),
-                      h_next=mem["h_next"])
+                      h_next=mem["h_next"],
+                      theta=np.array(theta_seen if math.isfinite(theta_seen) else theta_p), err=np.array(err))
         return ("ok", err, y_new, memory)
 
-    def _newton(self, t1, q_n, q_pred, v_pred, a_n, ab_n, h, a_guess):
-        """Modified Newton on a_{n+1}; returns ((a, ab, q, v, P, slow) or None, reason)."""
+    def _newton(self, t1, q_n, q_pred, v_pred, a_n, ab_n, h, a_guess, theta_p=math.nan, err_p=math.nan):
+        """Modified Newton on a_{n+1}; returns ((a, ab, q, v, P, slow, theta) or None, reason), theta the
+        contraction seen (nan if Newton stopped at its first iterate).  theta_p, err_p: the earlier
+        contraction of this iteration matrix and the last step's local error (the first-iterate rule)."""
         import scipy.linalg
         am, af, g, b = self.am, self.af, self.gamma, self.beta
         cq = h * h * b * (1 - af) / (1 - am)
@@ -544,6 +567,10 @@ class GeneralizedAlpha(Integrator):
         a1 = a_guess.copy()
         previous = None
         theta = 0.5
+        # the first iterate's predicted distance may be at most this (inf: no rule)
+        tp = max(theta_p, self.THETA_FLOOR)
+        first_limit = (self.FIRST_ITERATE_SHARE * min(1.0, err_p) * (1.0 - tp) / tp
+                       if math.isfinite(theta_p) and math.isfinite(err_p) and tp < 0.5 else -1.0)
         for it in range(self.max_iter):
             ab1, q1, v1 = update(a1)
             f, P1 = self._solve(t1, q1, v1)
@@ -558,9 +585,11 @@ class GeneralizedAlpha(Integrator):
                 if theta >= 1.0:
                     return None, f"diverging at t = {t1:.6g} s (contraction {theta:.2g})"
             if size == 0.0 or (theta < 1.0 and theta / (1.0 - theta) * size <= self.newton_kappa
-                               and (previous is not None or size <= 0.1 * self.newton_kappa)):
+                               and (previous is not None or size <= 0.1 * self.newton_kappa)) \
+                    or (previous is None and size <= first_limit):
                 ab1, q1, v1 = update(a1)
-                return (a1, ab1, q1, v1, P1, it >= 4 or theta > 0.5), ""
+                return (a1, ab1, q1, v1, P1, it >= 4 or theta > 0.5,
+                        theta if previous is not None else math.nan), ""
             previous = size
         return None, f"not converged in {self.max_iter} iterations at t = {t1:.6g} s"
 

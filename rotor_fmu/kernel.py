@@ -61,7 +61,7 @@ class _Spec(ctypes.Structure):
 
 class _GAConfig(ctypes.Structure):
     _fields_ = ([(k, ctypes.c_double) for k in ("am", "af", "gamma", "beta", "error_constant", "newton_kappa",
-                                                "rtol", "max_step", "rate_scale")]
+                                                "rtol", "max_step", "rate_scale", "first_share", "theta_floor")]
                 + [(k, ctypes.c_int32) for k in ("max_iter", "max_halvings", "max_rejections")]
                 + [("atol_q", _d), ("typical_q", _d), ("cyclic", _u8)])
 
@@ -458,14 +458,14 @@ class CompiledGeneralizedAlpha(_integ.GeneralizedAlpha):
         n, npw = self.n_q, system.n_work
         # the whole memory in one block, so that saving it for the undo of a failed step is
         # one copy (save_memory); the LU factors are scratch, rebuilt from f_q, f_v, lu_h
-        sizes = (n, n, npw, n, 7, n * n, n * n)
+        sizes = (n, n, npw, n, 9, n * n, n * n)
         self._block = np.zeros(sum(sizes))
         parts, start = [], 0
         for size in sizes:
             parts.append(self._block[start:start + size])
             start += size
         self._mem_a, self._mem_ab, self._mem_P, self._mem_ap, self._scal = parts[:5]
-        # scal: h_prev, h_next, lu_h, jac_valid, jac_fresh, lu_valid, jac_speed (rotor_kernel.h)
+        # scal: h_prev, h_next, lu_h, jac_valid, jac_fresh, lu_valid, jac_speed, theta, err (rotor_kernel.h)
         self._f_q, self._f_v = parts[5].reshape(n, n), parts[6].reshape(n, n)
         self._lu = np.zeros((n, n))
         self._y_work = np.empty(2 * n + npw)
@@ -476,7 +476,8 @@ class CompiledGeneralizedAlpha(_integ.GeneralizedAlpha):
         self._cfg = cfg = _GAConfig()
         for k, val in (("am", self.am), ("af", self.af), ("gamma", self.gamma), ("beta", self.beta),
                        ("error_constant", self.error_constant), ("newton_kappa", self.newton_kappa),
-                       ("rtol", self.rtol), ("max_step", self.max_step), ("rate_scale", self.rate_scale)):
+                       ("rtol", self.rtol), ("max_step", self.max_step), ("rate_scale", self.rate_scale),
+                       ("first_share", self.FIRST_ITERATE_SHARE), ("theta_floor", self.THETA_FLOOR)):
             setattr(cfg, k, float(val))
         cfg.max_iter, cfg.max_halvings, cfg.max_rejections = self.max_iter, self.max_halvings, self.max_rejections
         self._atol_q, self._typical = _c(self.atol_q), _c(self.typical_q)
@@ -566,6 +567,7 @@ class CompiledGeneralizedAlpha(_integ.GeneralizedAlpha):
         self._mem_ap[:] = a
         scal[0] = 0.0
         scal[1] = h_next
+        scal[7] = scal[8] = math.nan     # the first-iterate rule's contraction and error: not known
         self._have_memory = True
 
     def save_memory(self):
@@ -582,7 +584,8 @@ class CompiledGeneralizedAlpha(_integ.GeneralizedAlpha):
         if not self._have_memory:
             return None
         return dict(a=self._mem_a, ab=self._mem_ab, powers=self._mem_P, a_prev=self._mem_ap,
-                    h_prev=np.array(self._scal[0]), h_next=np.array(self._scal[1]))
+                    h_prev=np.array(self._scal[0]), h_next=np.array(self._scal[1]),
+                    theta=np.array(self._scal[7]), err=np.array(self._scal[8]))
 
     @memory.setter
     def memory(self, value):
@@ -595,7 +598,8 @@ class CompiledGeneralizedAlpha(_integ.GeneralizedAlpha):
         else:
             mem = dict(a=self._mem_a.copy(), ab=self._mem_ab.copy(), powers=self._mem_P.copy(),
                        a_prev=self._mem_ap.copy(), h_prev=np.array(self._scal[0]),
-                       h_next=np.array(self._scal[1]))
+                       h_next=np.array(self._scal[1]), theta=np.array(self._scal[7]),
+                       err=np.array(self._scal[8]))
         if self._scal[3]:
             mem["f_q"], mem["f_v"] = self._f_q.copy(), self._f_v.copy()
             mem["lu_h"] = np.array(self._scal[2])
@@ -614,6 +618,9 @@ class CompiledGeneralizedAlpha(_integ.GeneralizedAlpha):
             self._mem_ap[:] = memory["a_prev"]
             self._scal[0] = float(memory["h_prev"])
             self._scal[1] = float(memory["h_next"])
+            # a memory from before the first-iterate rule: its contraction and error not known
+            self._scal[7] = float(memory.get("theta", math.nan))
+            self._scal[8] = float(memory.get("err", math.nan))
             self._have_memory = True
         else:
             self._have_memory = False

@@ -317,6 +317,24 @@ def test_generalized_alpha_intervals_match_numpy(name):
         mem_ref, mem_new = ref.get_memory(), new.get_memory()
         assert set(mem_ref) == set(mem_new)
         for k, val in mem_ref.items():
+            if k in ("theta", "err") and np.isnan(val):     # not known (the first-iterate rule) in both
+                assert np.isnan(mem_new[k]), k
+                continue
+            if k == "theta":
+                # Newton's contraction: the ratio of its second correction, near the round-off of the
+                # iterate, to its first (1.5e-10 apart on the modal blade); it only gates the first-iterate
+                # rule, whose decisions are the same (asserted above)
+                assert rel(mem_new[k], val) < 1e-6, k
+                continue
+            if k in ("a", "ab"):
+                # an accepted first iterate carries what one solve with the iteration matrix leaves, not
+                # contracted by a second iteration: its round-off (the kernel's solve by blocks, scipy's
+                # dense: 1.4e-12 on the twisted blade with cyclic pitch) and, on the numpy model, the
+                # difference of the two models' finite-difference Jacobians (1e-5) times the Newton
+                # correction (1.4e-9); the states, which these accelerations moved by h^2 beta, are held
+                # to 1e-12 and 1e-10 above
+                assert rel(mem_new[k], val) < (1e-11 if system is m else 1e-8), k
+                continue
             # the Jacobian by forward differences: round-off times 1e7
             if k in ("f_q", "f_v") and system is m_np:
                 # forward differences: round-off times 1e7, judged on the scale rate_scale^2 (1/s)

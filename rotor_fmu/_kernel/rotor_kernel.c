@@ -2421,7 +2421,7 @@ typedef struct {
     char reason[256];
 } ga_ctx;
 
-enum { S_HPREV = 0, S_HNEXT, S_LUH, S_JAC, S_FRESH, S_LUOK, S_JSPEED };
+enum { S_HPREV = 0, S_HNEXT, S_LUH, S_JAC, S_FRESH, S_LUOK, S_JSPEED, S_THETA, S_ERRP };
 
 /* The iteration matrix of the grouped Jacobian (rk_colored_jacobian, RotorModel.jacobian_owner):
  * a blade's perturbation is credited to its own blade's rows only, so with the hub coordinates
@@ -2627,7 +2627,8 @@ static inline double scaled_max(double k, const double *restrict x, const double
 /* returns 1 converged, 0 failed (reason set) */
 RK_HOT static int ga_newton(ga_ctx *x, double t1, const double *q_n, const double *q_pred, const double *v_pred,
                      const double *a_n, const double *ab_n, double h, const double *a_guess,
-                     double *a1, double *ab1, double *q1, double *v1, double *P1, int *slow)
+                     double *a1, double *ab1, double *q1, double *v1, double *P1, int *slow,
+                     double theta_p, double err_p, double *theta_seen)
 {
     const rk_ga_config *c = x->c;
     int n = x->nq;
@@ -2637,6 +2638,12 @@ RK_HOT static int ga_newton(ga_ctx *x, double t1, const double *q_n, const doubl
     memcpy(a1, a_guess, sizeof(double) * n);
     double previous = 0.0, theta = 0.5;
     int have_prev = 0;
+    /* GeneralizedAlpha's first-iterate rule: the first iterate's predicted distance may be at most
+     * first_limit (-1: no rule) */
+    double tp = theta_p > c->theta_floor ? theta_p : c->theta_floor;
+    double first_limit = isfinite(theta_p) && isfinite(err_p) && tp < 0.5
+                             ? c->first_share * (err_p < 1.0 ? err_p : 1.0) * (1.0 - tp) / tp : -1.0;
+    *theta_seen = NAN;
     for (int it = 0; it < c->max_iter; it++) {
         for (int i = 0; i < n; i++) {
             ab1[i] = ((1 - af) * a1[i] + af * a_n[i] - am * ab_n[i]) / (1 - am);
@@ -2661,7 +2668,9 @@ RK_HOT static int ga_newton(ga_ctx *x, double t1, const double *q_n, const doubl
             }
         }
         if (size == 0.0 || (theta < 1.0 && theta / (1.0 - theta) * size <= c->newton_kappa
-                            && (have_prev || size <= 0.1 * c->newton_kappa))) {
+                            && (have_prev || size <= 0.1 * c->newton_kappa))
+            || (!have_prev && size <= first_limit)) {
+            if (have_prev) *theta_seen = theta;
             for (int i = 0; i < n; i++) {
                 ab1[i] = ((1 - af) * a1[i] + af * a_n[i] - am * ab_n[i]) / (1 - am);
                 q1[i] = q_pred[i] + h * h * b * ab1[i];
@@ -2717,6 +2726,8 @@ RK_HOT static int ga_step(ga_ctx *x, double t, double *y, double h, double *err_
     for (int i = 0; i < n; i++)
         a_guess[i] = h_prev > 0 ? a_n[i] + (h / h_prev) * (a_n[i] - mem->a_prev[i]) : a_n[i];
     int ok = 0, slow = 0;
+    /* the contraction of the iteration matrix on an earlier step and that step's local error */
+    double theta_p = mem->scal[S_THETA], err_p = mem->scal[S_ERRP], theta_seen = NAN;
     if (mem->scal[S_JAC] != JAC_NONE && ga_jacobian_stale(c, mem->scal[S_JSPEED], v[0])) mem->scal[S_JAC] = JAC_NONE;
     for (int attempt = 0; attempt < 2; attempt++) {
         if (mem->scal[S_JAC] == JAC_NONE || (attempt == 1 && mem->scal[S_FRESH] == 0.0)) {
@@ -2737,13 +2748,17 @@ RK_HOT static int ga_step(ga_ctx *x, double t, double *y, double h, double *err_
             mem->scal[S_FRESH] = 1.0;
             mem->scal[S_JSPEED] = v[0];
             ga_factor(x, h);
+            theta_p = NAN;
         } else if (attempt == 1) {
             break;
         } else if (mem->scal[S_LUOK] == 0.0 || ga_step_changed(mem->scal[S_LUH], h)) {
+            /* factorised again after a restore (the same matrix, as the numpy integrator keeps it), or
+             * for another step: then its contraction is not known */
+            if (ga_step_changed(mem->scal[S_LUH], h)) theta_p = NAN;
             ga_factor(x, h);
         }
         ok = ga_newton(x, t1, q, q_pred, v_pred, a_n, ab_n, h, attempt == 0 ? a_guess : a_n,
-                       a1, ab1, q1, v1, P1, &slow);
+                       a1, ab1, q1, v1, P1, &slow, theta_p, err_p, &theta_seen);
         if (ok) break;
         char tmp[256];
         snprintf(tmp, sizeof tmp, "Newton %.240s", x->reason);
@@ -2778,6 +2793,8 @@ RK_HOT static int ga_step(ga_ctx *x, double t, double *y, double h, double *err_
     memcpy(mem->ab, ab1, sizeof(double) * n);
     memcpy(mem->powers, P1, sizeof(double) * np);
     mem->scal[S_HPREV] = h;
+    mem->scal[S_THETA] = isfinite(theta_seen) ? theta_seen : theta_p;
+    mem->scal[S_ERRP] = err;
     return ST_OK;
 }
 

@@ -15,7 +15,7 @@
 #define RK_FAIL 1      /* a step failure: the message says why */
 #define RK_ERROR 2     /* bad arguments / out of memory */
 
-#define RK_VERSION 4
+#define RK_VERSION 5
 
 /* The model: sizes, flags, scalars and the blade basis at the Gauss points (row-major,
  * the numpy layouts of rotor_fmu.basis.BladeBasis).  rk_new copies every array. */
@@ -96,6 +96,7 @@ int rk_energy_residuals(const rk_model *m, const double *now, const double *e0, 
 /* Generalized-alpha (rotor_fmu.integrators.GeneralizedAlpha, the same decisions). */
 typedef struct {
     double am, af, gamma, beta, error_constant, newton_kappa, rtol, max_step, rate_scale;
+    double first_share, theta_floor;    /* GeneralizedAlpha.FIRST_ITERATE_SHARE, THETA_FLOOR */
     int32_t max_iter, max_halvings, max_rejections;
     const double *atol_q, *typical_q;   /* (nq) */
     const uint8_t *cyclic;              /* (nq) */
@@ -103,8 +104,10 @@ typedef struct {
 
 /* memory, owned by the caller (numpy arrays):
  * vec: a, ab, powers(np), a_prev  -> nq + nq + np + nq
- * scal: [h_prev, h_next, lu_h, jac_valid, jac_fresh, lu_valid, jac_speed] (jac_speed: the rotor speed
- *   the Jacobian was formed at, NaN if not known; jac_valid: 0 none, 1 fresh, 2-4 its pattern)
+ * scal: [h_prev, h_next, lu_h, jac_valid, jac_fresh, lu_valid, jac_speed, theta, err] (jac_speed: the rotor
+ *   speed the Jacobian was formed at, NaN if not known; jac_valid: 0 none, 1 fresh, 2-4 its pattern;
+ *   theta: Newton's contraction with the iteration matrix factorised now, seen on an earlier step, and err
+ *   the local error of the last step, NaN if not known: the first-iterate rule)
  * f_q, f_v, lu: (nq, nq); piv: (nq) int32
  * counters: [n_eval, n_steps, n_rejected, n_jac] */
 typedef struct {

@@ -36,14 +36,15 @@ import struct
 import numpy as np
 
 MAGIC = b"RBNMODEL"
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 F64, I32, U8 = 0, 1, 2
 _HEADER = struct.Struct("<8sII40sI")
 _SECTION = struct.Struct("<16sIIQ")
 #: the ten FMU inputs (Inputs field order = value references 0..9)
 INPUT_NAMES = ("shaft_torque", "shaft_speed", "aero_lift", "aero_drag", "aero_lift_cos", "aero_lift_sin",
                "climb_speed", "collective", "cyclic_cos", "cyclic_sin")
-GA_REAL_FIELDS = ("am", "af", "gamma", "beta", "error_constant", "newton_kappa", "rtol", "max_step", "rate_scale")
+GA_REAL_FIELDS = ("am", "af", "gamma", "beta", "error_constant", "newton_kappa", "rtol", "max_step", "rate_scale",
+                  "first_share", "theta_floor")
 GA_INT_FIELDS = ("max_iter", "max_halvings", "max_rejections")
 #: "guard" section: [energy floor J, guard fraction, max_step s, gravity m/s2, prescribed hub
 #: acceleration at t = 0 rad/s2]

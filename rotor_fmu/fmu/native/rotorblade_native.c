@@ -93,7 +93,7 @@ enum { CAT_WARNING, CAT_DISCARD, CAT_ERROR, CAT_FATAL, CAT_INITIALIZATION, CAT_S
 
 /* ---- model.bin (see bake.py) ----------------------------------------------------------- */
 #define MODEL_MAGIC "RBNMODEL"
-#define MODEL_FORMAT_VERSION 2u
+#define MODEL_FORMAT_VERSION 3u
 #define MODEL_MAX_BYTES (256u << 20)
 #define MAX_COUNT 100000000ull  /* no section of a model has more elements: bounds the products below */
 enum { T_F64, T_I32, T_U8 };
@@ -103,7 +103,7 @@ enum { T_F64, T_I32, T_U8 };
 #define INSTANCE_MAGIC 0x52424e49u /* "RBNI" */
 #define STATE_MAGIC 0x52424e53u    /* "RBNS" */
 #define SERIAL_MAGIC "RBNSTATE"
-#define SERIAL_VERSION 2u
+#define SERIAL_VERSION 3u
 
 enum { MODE_INSTANTIATED, MODE_INITIALIZATION, MODE_STEP_COMPLETE, MODE_TERMINATED };
 static const char *const MODE_NAMES[] = {"instantiated", "initialization", "step complete", "terminated"};
@@ -273,7 +273,7 @@ static size_t off_ab(const Instance *i) { return off_a(i) + (size_t)i->nq; }
 static size_t off_pow(const Instance *i) { return off_ab(i) + (size_t)i->nq; }
 static size_t off_aprev(const Instance *i) { return off_pow(i) + (size_t)i->npow; }
 static size_t off_scal(const Instance *i) { return off_aprev(i) + (size_t)i->nq; }
-static size_t off_fq(const Instance *i) { return off_scal(i) + 7; }   /* scal: rotor_kernel.h */
+static size_t off_fq(const Instance *i) { return off_scal(i) + 9; }   /* scal: rotor_kernel.h */
 static size_t off_fv(const Instance *i) { return off_fq(i) + (size_t)i->nq * (size_t)i->nq; }
 static size_t off_lu(const Instance *i) { return off_fv(i) + (size_t)i->nq * (size_t)i->nq; }
 static size_t doubles_of(const Instance *i) { return off_lu(i) + (size_t)i->nq * (size_t)i->nq; }
@@ -386,6 +386,7 @@ static int reset_memory(Instance *inst, const double *u)
     memcpy(m->a_prev, m->a, sizeof(double) * (size_t)nq);
     m->scal[0] = 0.0;
     m->scal[1] = h_next;
+    m->scal[7] = m->scal[8] = NAN;   /* the first-iterate rule's contraction and error: not known */
     d[S_HAVE_MEMORY] = 1.0;
     return 0;
 }
@@ -586,7 +587,7 @@ static int load_model(Instance *inst, const char *resources, char *err, size_t e
     char magic[8], build_id[41] = {0};
     uint32_t version, kernel_version, n_sections;
     int32_t sizes[6], spec_int[SPEC_N_INT];
-    double spec_real[SPEC_N_REAL], ga_real[9], guard[GUARD_N], tolerance[TOLERANCE_N];
+    double spec_real[SPEC_N_REAL], ga_real[11], guard[GUARD_N], tolerance[TOLERANCE_N];
     int32_t ga_int[3];
     if (*(const uint8_t *)&one != 1) {
         snprintf(err, errlen, "model.bin is little-endian; this machine is not");
@@ -640,7 +641,7 @@ static int load_model(Instance *inst, const char *resources, char *err, size_t e
             if (!section(&r, names[k], T_F64, counts[k], arrays[k])) goto bad;
         }
     }
-    if (!section(&r, "ga_real", T_F64, 9, ga_real) || !section(&r, "ga_int", T_I32, 3, ga_int)) goto bad;
+    if (!section(&r, "ga_real", T_F64, 11, ga_real) || !section(&r, "ga_int", T_I32, 3, ga_int)) goto bad;
     inst->atol_q = (double *)malloc(sizeof(double) * (size_t)nq);
     inst->typical_q = (double *)malloc(sizeof(double) * (size_t)nq);
     inst->cyclic = (uint8_t *)malloc((size_t)nq);
@@ -715,6 +716,8 @@ static int load_model(Instance *inst, const char *resources, char *err, size_t e
         c->rtol = ga_real[6];
         c->max_step = ga_real[7];
         c->rate_scale = ga_real[8];
+        c->first_share = ga_real[9];
+        c->theta_floor = ga_real[10];
         c->max_iter = ga_int[0];
         c->max_halvings = ga_int[1];
         c->max_rejections = ga_int[2];
@@ -1587,14 +1590,17 @@ FMI2_EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte s
             return error(inst, "fmi2DeSerializeFMUstate: corrupt state (parameter '%s' = %.17g outside %s)", v->name,
                          settings[k], v->allowed);
     }
-    /* every double of the simulation state finite, the flags 0/1: nothing the kernel would trip on.  The
-     * LU factors after them are not state (refactorised below; after the undo of a failed step they
-     * are that step's, which may be anything) */
+    /* every double of the simulation state finite, the flags 0/1: nothing the kernel would trip on; NaN
+     * only where it means "not known" (the Jacobian's speed, the first-iterate rule's contraction and
+     * error: scal[6..8]).  The LU factors after them are not state (refactorised below; after the undo
+     * of a failed step they are that step's, which may be anything) */
     const unsigned char *block = p;
+    size_t unknown0 = off_scal(inst) + 6, unknown1 = off_scal(inst) + 8;
     for (size_t k = 0; k < off_lu(inst); k++) {
         double x;
         memcpy(&x, block + 8 * k, 8);
-        if (!isfinite(x)) return error(inst, "fmi2DeSerializeFMUstate: corrupt state (non-finite value %zu)", k);
+        if (!isfinite(x) && !(isnan(x) && k >= unknown0 && k <= unknown1))
+            return error(inst, "fmi2DeSerializeFMUstate: corrupt state (non-finite value %zu)", k);
     }
     double have;
     memcpy(&have, block + 8 * S_HAVE_MEMORY, 8);
