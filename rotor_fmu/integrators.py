@@ -325,9 +325,12 @@ class GeneralizedAlpha(Integrator):
     step: theta_p/(1 - theta_p) |dq| <= FIRST_ITERATE_SHARE min(1, err_prev), so that the Newton
     error stays a small share of the discretisation error the step makes anyway (a share of
     the tolerance instead, as Hairer & Wanner's Radau5 accepts with FACCON, let it add up over
-    the long runs whose local errors are far below the tolerance: Kane's spin-up).  theta_p is
-    forgotten whenever the iteration matrix is formed or factorised again, and with the memory.  A failure is retried with a fresh iteration matrix, then
-    with half the step (at most ``max_halvings`` times in a row); then StepFailure.
+    the long runs whose local errors are far below the tolerance: Kane's spin-up).  theta_p is the
+    first iteration's contraction of the last step that iterated twice, forgotten whenever the
+    iteration matrix is formed or factorised again, and with the memory; the rule is off for the
+    quasi-steady strip loads, which follow the rates (docs/model.md).  A failure is retried with a
+    fresh iteration matrix, then with half the step (at most ``max_halvings`` times in a row); then
+    StepFailure.
     Never is an unconverged iterate accepted.
 
     Local error: the leading displacement error of the method is
@@ -353,6 +356,12 @@ class GeneralizedAlpha(Integrator):
                  max_rejections=20, **options):
         super().__init__(system, **options)
         self.am, self.af, self.gamma, self.beta = generalized_alpha_coefficients(rho_inf)
+        # the first-iterate rule bounds the coordinates' Newton error; the rates' is gamma/(beta h) times
+        # larger and not bounded by it (6-170 times the rule's limit on the paper and hover scenes).  Loads
+        # that follow the rates, the quasi-steady strip theory's, turn it into force errors: hover-aero's
+        # FE 20 blade ran 1.3 % off in thrust with the rule (0.25 % between its FE 10 and 20).  Off there.
+        rates_load = getattr(getattr(system, "p", None), "aero_model", "prescribed") == "quasi-steady"
+        self.first_share = 0.0 if rates_load else self.FIRST_ITERATE_SHARE
         self.error_constant = self.beta + 0.5 * (self.am - self.af) - 1.0 / 6.0
         self.newton_kappa, self.max_iter = newton_kappa, max_iter
         self.max_halvings, self.max_rejections = max_halvings, max_rejections
@@ -554,7 +563,9 @@ class GeneralizedAlpha(Integrator):
 
     def _newton(self, t1, q_n, q_pred, v_pred, a_n, ab_n, h, a_guess, theta_p=math.nan, err_p=math.nan):
         """Modified Newton on a_{n+1}; returns ((a, ab, q, v, P, slow, theta) or None, reason), theta the
-        contraction seen (nan if Newton stopped at its first iterate).  theta_p, err_p: the earlier
+        contraction of its first iteration, the second correction over the first (nan if Newton stopped
+        at its first iterate; the later ratios are smaller, as the iterate nears the solution, and would
+        promise the first-iterate rule too much).  theta_p, err_p: the earlier
         contraction of this iteration matrix and the last step's local error (the first-iterate rule)."""
         import scipy.linalg
         am, af, g, b = self.am, self.af, self.gamma, self.beta
@@ -567,10 +578,12 @@ class GeneralizedAlpha(Integrator):
         a1 = a_guess.copy()
         previous = None
         theta = 0.5
+        theta_first = math.nan
         # the first iterate's predicted distance may be at most this (inf: no rule)
         tp = max(theta_p, self.THETA_FLOOR)
-        first_limit = (self.FIRST_ITERATE_SHARE * min(1.0, err_p) * (1.0 - tp) / tp
-                       if math.isfinite(theta_p) and math.isfinite(err_p) and tp < 0.5 else -1.0)
+        first_limit = (self.first_share * min(1.0, err_p) * (1.0 - tp) / tp
+                       if math.isfinite(theta_p) and math.isfinite(err_p) and tp < 0.5 and self.first_share > 0
+                       else -1.0)
         for it in range(self.max_iter):
             ab1, q1, v1 = update(a1)
             f, P1 = self._solve(t1, q1, v1)
@@ -584,12 +597,13 @@ class GeneralizedAlpha(Integrator):
                 theta = size / previous if previous > 0 else 0.0
                 if theta >= 1.0:
                     return None, f"diverging at t = {t1:.6g} s (contraction {theta:.2g})"
+                if it == 1:
+                    theta_first = theta
             if size == 0.0 or (theta < 1.0 and theta / (1.0 - theta) * size <= self.newton_kappa
                                and (previous is not None or size <= 0.1 * self.newton_kappa)) \
                     or (previous is None and size <= first_limit):
                 ab1, q1, v1 = update(a1)
-                return (a1, ab1, q1, v1, P1, it >= 4 or theta > 0.5,
-                        theta if previous is not None else math.nan), ""
+                return (a1, ab1, q1, v1, P1, it >= 4 or theta > 0.5, theta_first), ""
             previous = size
         return None, f"not converged in {self.max_iter} iterations at t = {t1:.6g} s"
 

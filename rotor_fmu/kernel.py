@@ -477,7 +477,7 @@ class CompiledGeneralizedAlpha(_integ.GeneralizedAlpha):
         for k, val in (("am", self.am), ("af", self.af), ("gamma", self.gamma), ("beta", self.beta),
                        ("error_constant", self.error_constant), ("newton_kappa", self.newton_kappa),
                        ("rtol", self.rtol), ("max_step", self.max_step), ("rate_scale", self.rate_scale),
-                       ("first_share", self.FIRST_ITERATE_SHARE), ("theta_floor", self.THETA_FLOOR)):
+                       ("first_share", self.first_share), ("theta_floor", self.THETA_FLOOR)):
             setattr(cfg, k, float(val))
         cfg.max_iter, cfg.max_halvings, cfg.max_rejections = self.max_iter, self.max_halvings, self.max_rejections
         self._atol_q, self._typical = _c(self.atol_q), _c(self.typical_q)

@@ -231,3 +231,31 @@ def test_iteration_matrix_kept_for_a_step_equal_but_for_its_last_bits():
     # 0.1 s at max_step 2.5 ms: 40 sub-steps of one length up to round-off, one factorisation at most
     # (it was one per communication step)
     assert ga.n_steps - steps == 40 and len(factored) <= 1, (ga.n_steps - steps, factored)
+
+
+def test_first_iterate_rule_saves_evaluations_not_accuracy(monkeypatch):
+    """Newton's first iterate, accepted when the last contraction predicts it within 2 % of the last
+    step's local error, costs one evaluation instead of two.  On the paper scene's first second it
+    saves 17 % of the evaluations (1489 against 1796), and the outputs move by a tenth of their
+    distance to the converged FE reference or less (tip 4.3e-4 against 4.1e-3, lag root moment 9.0e-4
+    against 3.7e-2 of their peaks).  Both backends take the same decisions (test_kernel)."""
+    from rotor_fmu import bench
+    from rotor_fmu.simulation import Simulator, paper_inputs, run
+
+    keys = ("tip_height", "root_moment_lag", "root_moment_flap", "tip_defl_z")
+    runs = {}
+    assert GeneralizedAlpha.FIRST_ITERATE_SHARE == 0.02
+    for share in (0.02, 0.0):
+        monkeypatch.setattr(GeneralizedAlpha, "FIRST_ITERATE_SHARE", share)
+        sim = Simulator()
+        sim.inputs = paper_inputs(sim.p)
+        runs[share] = (run(sim, 1.0, 0.01, keys=keys), sim.integrator.n_eval)
+    (with_rule, n_rule), (without, n_without) = runs[0.02], runs[0.0]
+    assert n_rule < 0.85 * n_without, (n_rule, n_without)
+    ref = bench._load_reference("paper")
+    n = len(without["time"])
+    for k in keys:
+        r = np.asarray(ref[k])[:n, 0]
+        moved = np.max(np.abs(with_rule[k][:, 0] - without[k][:, 0]))
+        off = np.max(np.abs(without[k][:, 0] - r))
+        assert moved < 0.2 * off, (k, moved / np.max(np.abs(r)), off / np.max(np.abs(r)))

@@ -2641,7 +2641,7 @@ RK_HOT static int ga_newton(ga_ctx *x, double t1, const double *q_n, const doubl
     /* GeneralizedAlpha's first-iterate rule: the first iterate's predicted distance may be at most
      * first_limit (-1: no rule) */
     double tp = theta_p > c->theta_floor ? theta_p : c->theta_floor;
-    double first_limit = isfinite(theta_p) && isfinite(err_p) && tp < 0.5
+    double first_limit = isfinite(theta_p) && isfinite(err_p) && tp < 0.5 && c->first_share > 0
                              ? c->first_share * (err_p < 1.0 ? err_p : 1.0) * (1.0 - tp) / tp : -1.0;
     *theta_seen = NAN;
     for (int it = 0; it < c->max_iter; it++) {
@@ -2666,11 +2666,11 @@ RK_HOT static int ga_newton(ga_ctx *x, double t1, const double *q_n, const doubl
                 snprintf(x->reason, sizeof x->reason, "diverging at t = %.6g s (contraction %.2g)", t1, theta);
                 return 0;
             }
+            if (it == 1) *theta_seen = theta;   /* the first iteration's contraction (the first-iterate rule) */
         }
         if (size == 0.0 || (theta < 1.0 && theta / (1.0 - theta) * size <= c->newton_kappa
                             && (have_prev || size <= 0.1 * c->newton_kappa))
             || (!have_prev && size <= first_limit)) {
-            if (have_prev) *theta_seen = theta;
             for (int i = 0; i < n; i++) {
                 ab1[i] = ((1 - af) * a1[i] + af * a_n[i] - am * ab_n[i]) / (1 - am);
                 q1[i] = q_pred[i] + h * h * b * ab1[i];
