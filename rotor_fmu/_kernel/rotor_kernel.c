@@ -531,22 +531,6 @@ static inline __attribute__((always_inline)) double dotn(const double *restrict 
     return x;
 }
 
-/* out[k] = a . b_k over n entries for the four rows b_k = b + k stride */
-static inline __attribute__((always_inline)) void dotn4(const double *restrict a, const double *restrict b,
-                                                        size_t stride, int n, double *out)
-{
-    const double *b0 = b, *b1 = b + stride, *b2 = b1 + stride, *b3 = b2 + stride;
-    v4d z = {0, 0, 0, 0}, s0 = z, s1 = z, s2 = z, s3 = z;
-    int r = 0;
-    for (; r + 4 <= n; r += 4) {
-        v4d x = load4(a + r);
-        s0 += x * load4(b0 + r); s1 += x * load4(b1 + r); s2 += x * load4(b2 + r); s3 += x * load4(b3 + r);
-    }
-    double t0 = hsum4(s0), t1 = hsum4(s1), t2 = hsum4(s2), t3 = hsum4(s3);
-    for (; r < n; r++) { t0 += a[r] * b0[r]; t1 += a[r] * b1[r]; t2 += a[r] * b2[r]; t3 += a[r] * b3[r]; }
-    out[0] = t0; out[1] = t1; out[2] = t2; out[3] = t3;
-}
-
 /* a0.b0 + a1.b1 + a2.b2 over n entries */
 static inline __attribute__((always_inline)) double dot3n(const double *restrict a0, const double *restrict b0,
                                                           const double *restrict a1, const double *restrict b1,
@@ -1521,7 +1505,7 @@ static inline __attribute__((always_inline)) void row_sums(const double *mLh, si
 #undef ROW_SUMS_CASE
 }
 
-/* out[k] = a . b_k over n entries for four rows b_k anywhere (dotn4's sums) */
+/* out[k] = a . b_k over n entries for four rows b_k anywhere: one pass over a, a vector sum per row */
 static inline __attribute__((always_inline)) void dotn4g(const double *restrict a, const double *b0,
                                                          const double *b1, const double *b2, const double *b3,
                                                          int n, double *out)
