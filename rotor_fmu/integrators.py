@@ -357,10 +357,14 @@ class GeneralizedAlpha(Integrator):
         super().__init__(system, **options)
         self.am, self.af, self.gamma, self.beta = generalized_alpha_coefficients(rho_inf)
         # the first-iterate rule bounds the coordinates' Newton error; the rates' is gamma/(beta h) times
-        # larger and not bounded by it (6-170 times the rule's limit on the paper and hover scenes).  Loads
-        # that follow the rates, the quasi-steady strip theory's, turn it into force errors: hover-aero's
-        # FE 20 blade ran 1.3 % off in thrust with the rule (0.25 % between its FE 10 and 20).  Off there.
-        rates_load = getattr(getattr(system, "p", None), "aero_model", "prescribed") == "quasi-steady"
+        # larger and not bounded by it (6-170 times the rule's limit on the paper and hover scenes).  Forces
+        # that follow the rates turn it into force errors: the quasi-steady strip loads (hover-aero's FE 20
+        # blade ran 1.3 % off in thrust with the rule, 0.25 % between its FE 10 and 20) and the constrained
+        # formulation's Baumgarte terms (the paper scene's FE blade: 4368 evaluations instead of 4023, tip
+        # 0.43 % instead of 0.34 %).  Off for both.
+        p = getattr(system, "p", None)
+        rates_load = (getattr(p, "aero_model", "prescribed") == "quasi-steady"
+                      or getattr(p, "formulation", "minimal") == "constrained")
         self.first_share = 0.0 if rates_load else self.FIRST_ITERATE_SHARE
         self.error_constant = self.beta + 0.5 * (self.am - self.af) - 1.0 / 6.0
         self.newton_kappa, self.max_iter = newton_kappa, max_iter
