@@ -639,6 +639,22 @@ def test_fmu_state_round_trip(native_dir, md):
         a.t = t0
         assert all(np.array_equal(x, _run(a, 1)) for x in first)
         a.fmu.freeFMUstate(again)
+        # the generalized-alpha memory's scal (9 doubles before f_q, f_v and the LU factors): NaN is
+        # "not known" for the first-iterate rule's contraction and error (scal[7], scal[8]: after a
+        # memory restart), accepted, and the run goes on; NaN in a flag (scal[4]) is corruption
+        end = len(blob) - 4 * nq - 4 * 8
+        at = lambda k: end - 8 * (3 * nq * nq + 9 - k)
+        unknown = bytearray(blob)
+        struct.pack_into("<dd", unknown, at(7), float("nan"), float("nan"))
+        again = a.fmu.deSerializeFMUstate(bytes(unknown))
+        a.fmu.setFMUstate(again)
+        a.t = t0
+        assert all(np.all(np.isfinite(_run(a, 1))) for _ in range(3))
+        a.fmu.freeFMUstate(again)
+        flag = bytearray(blob)
+        struct.pack_into("<d", flag, at(4), float("nan"))
+        with pytest.raises(FMICallException):
+            a.fmu.deSerializeFMUstate(bytes(flag))
         a.fmu.freeFMUstate(state)
         a.fmu.freeFMUstate(restored)
     finally:
