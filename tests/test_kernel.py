@@ -584,3 +584,42 @@ def test_radau_iia_with_the_air_and_the_elastic_hub():
         states[integ] = sim.y[:sim.n_q]
     assert abs(states["radau"][-2]) > 1e-4          # the hub moves (cyclic pitch)
     assert np.max(np.abs(states["radau-iia"] - states["radau"])) < 1e-6
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["kernel", "numpy"])
+def test_failed_interval_leaves_the_step_memory(compiled):
+    """An interval that fails after some accepted sub-steps (here: a rejection with max_rejections 0,
+    on the paper scene's impulsive start) leaves the step memory as it was, the first-iterate rule's
+    contraction and error included (the kernel kept its last sub-step's before)."""
+    from rotor_fmu.simulation import StepFailure, paper_inputs
+    p = RotorParameters()
+    sim = Simulator(p)
+    sim.inputs = paper_inputs(p)
+    cls = kernel.CompiledGeneralizedAlpha if compiled else GeneralizedAlpha
+    ga = cls(sim.model, rho_inf=p.rho_inf, rtol=p.rtol, atol=p.atol, max_step=p.max_step)
+
+    def rejections(k):
+        ga.max_rejections = k
+        if compiled:
+            ga._cfg.max_rejections = k
+
+    y, t = sim.y.copy(), 0.0
+    ga.reset(t, y)
+    for _ in range(50):
+        before, steps = ga.get_memory(), ga.n_steps
+        rejections(0)
+        try:
+            y = ga.advance(t, y, 0.01)
+        except StepFailure:
+            if ga.n_steps > steps:            # sub-steps were accepted before the failure
+                after = ga.get_memory()
+                # the step memory (GeneralizedAlpha.memory); the Jacobian and its factorisation stay
+                # whatever the failed steps made them, in both integrators
+                for k in ("a", "ab", "powers", "a_prev", "h_prev", "h_next", "theta", "err"):
+                    assert np.array_equal(after[k], before[k], equal_nan=True), k
+                return
+            ga.set_memory(before)
+            rejections(20)
+            y = ga.advance(t, y, 0.01)
+        t += 0.01
+    pytest.fail("no interval failed after accepted sub-steps")

@@ -2808,6 +2808,7 @@ int rk_ga_advance(rk_model *m, const rk_ga_config *c, const double *u, double t,
     memcpy(save + 2 * n, mem->a_prev, sizeof(double) * n);
     memcpy(save + 3 * n, mem->powers, sizeof(double) * np);
     double sv_hprev = mem->scal[S_HPREV], sv_hnext = mem->scal[S_HNEXT];
+    double sv_theta = mem->scal[S_THETA], sv_errp = mem->scal[S_ERRP];
     (void)ysave;
     if (mem->scal[S_JAC] != JAC_NONE && mem->scal[S_LUOK] == 0.0) ga_factor(&x, mem->scal[S_LUH]);
     double t_end = t + h;
@@ -2867,6 +2868,8 @@ int rk_ga_advance(rk_model *m, const rk_ga_config *c, const double *u, double t,
         memcpy(mem->powers, save + 3 * n, sizeof(double) * np);
         mem->scal[S_HPREV] = sv_hprev;
         mem->scal[S_HNEXT] = sv_hnext;
+        mem->scal[S_THETA] = sv_theta;
+        mem->scal[S_ERRP] = sv_errp;
     }
     free(ywork);
     free(wsp);
