@@ -197,6 +197,8 @@ class ConstrainedRotor:
         self.cyclic[0] = True
         self.cyclic[1 + 3 + self.nz * np.arange(nb)] = True
         self.rate_scale = max(abs(p.omega0), 2 * math.pi)
+        #: the Baumgarte terms follow the rates (RotorModel.forces_follow_rates)
+        self.forces_follow_rates = True
         self.length_scale = p.blade_length
         self.n_solves = 0
 

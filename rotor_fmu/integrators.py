@@ -327,8 +327,9 @@ class GeneralizedAlpha(Integrator):
     the tolerance instead, as Hairer & Wanner's Radau5 accepts with FACCON, let it add up over
     the long runs whose local errors are far below the tolerance: Kane's spin-up).  theta_p is the
     first iteration's contraction of the last step that iterated twice, forgotten whenever the
-    iteration matrix is formed or factorised again, and with the memory; the rule is off for the
-    quasi-steady strip loads, which follow the rates (docs/model.md).  A failure is retried with a
+    iteration matrix is formed or factorised again, and with the memory; the rule is off for systems
+    whose forces follow the rates (``forces_follow_rates``: the quasi-steady strip loads, the
+    constrained formulation; docs/model.md).  A failure is retried with a
     fresh iteration matrix, then with half the step (at most ``max_halvings`` times in a row); then
     StepFailure.
     Never is an unconverged iterate accepted.
@@ -358,14 +359,11 @@ class GeneralizedAlpha(Integrator):
         self.am, self.af, self.gamma, self.beta = generalized_alpha_coefficients(rho_inf)
         # the first-iterate rule bounds the coordinates' Newton error; the rates' is gamma/(beta h) times
         # larger and not bounded by it (6-170 times the rule's limit on the paper and hover scenes).  Forces
-        # that follow the rates turn it into force errors: the quasi-steady strip loads (hover-aero's FE 20
-        # blade ran 1.3 % off in thrust with the rule, 0.25 % between its FE 10 and 20) and the constrained
-        # formulation's Baumgarte terms (the paper scene's FE blade: 4368 evaluations instead of 4023, tip
-        # 0.43 % instead of 0.34 %).  Off for both.
-        p = getattr(system, "p", None)
-        rates_load = (getattr(p, "aero_model", "prescribed") == "quasi-steady"
-                      or getattr(p, "formulation", "minimal") == "constrained")
-        self.first_share = 0.0 if rates_load else self.FIRST_ITERATE_SHARE
+        # that follow the rates (the system's forces_follow_rates) turn it into force errors: the
+        # quasi-steady strip loads (hover-aero's FE 20 blade ran 1.3 % off in thrust with the rule, 0.25 %
+        # between its FE 10 and 20) and the constrained formulation's Baumgarte terms (the paper scene's FE
+        # blade: 4368 evaluations instead of 4023, tip 0.43 % instead of 0.34 %).  Off for those.
+        self.first_share = 0.0 if getattr(system, "forces_follow_rates", False) else self.FIRST_ITERATE_SHARE
         self.error_constant = self.beta + 0.5 * (self.am - self.af) - 1.0 / 6.0
         self.newton_kappa, self.max_iter = newton_kappa, max_iter
         self.max_halvings, self.max_rejections = max_halvings, max_rejections
@@ -583,7 +581,7 @@ class GeneralizedAlpha(Integrator):
         previous = None
         theta = 0.5
         theta_first = math.nan
-        # the first iterate's predicted distance may be at most this (inf: no rule)
+        # the first iterate's predicted distance may be at most this (-1: no rule)
         tp = max(theta_p, self.THETA_FLOOR)
         first_limit = (self.first_share * min(1.0, err_p) * (1.0 - tp) / tp
                        if math.isfinite(theta_p) and math.isfinite(err_p) and tp < 0.5 and self.first_share > 0

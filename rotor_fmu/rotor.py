@@ -175,6 +175,9 @@ class RotorModel:
         self.cyclic = np.zeros(self.n_q, bool)
         self.cyclic[0] = True
         self.rate_scale = max(abs(p.omega0), 2 * math.pi)
+        #: applied forces that follow the rates beyond the inertial and damping ones (the quasi-steady
+        #: strip loads); generalized-alpha's first-iterate rule is off for them
+        self.forces_follow_rates = self.aero is not None
         self.length_scale = p.blade_length
         g = b.x.size
         self._S2T = np.ascontiguousarray(b.S.reshape(g * 3, b.n).T)      # s = eta @ S2T

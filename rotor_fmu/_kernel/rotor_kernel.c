@@ -318,9 +318,8 @@ static int sparsity(rk_model *m)
         point_range(m, j, nz_X, m->xlo + j, m->xhi + j);
         point_range(m, j, nz_Y, m->ylo + j, m->yhi + j);
         point_range(m, j, nz_Rany, m->rlo + j, m->rhi + j);
-        uint8_t sm = 0, rm = 0;
+        uint8_t sm = m->xhi[j] > m->xlo[j], rm = 0;   /* bit 0: X_j nonzero at some point */
         for (int gi = 0; gi < g; gi++) {
-            if (nz_X(m, j, (size_t)gi)) sm |= 1;
             for (int a = 1; a < 3; a++) if (m->ST[((size_t)a * n + j) * g + gi] != 0.0) sm |= (uint8_t)(1 << a);
             for (int a = 0; a < 3; a++) if (m->RT[((size_t)a * n + j) * g + gi] != 0.0) rm |= (uint8_t)(1 << a);
         }
@@ -687,7 +686,7 @@ static inline __attribute__((always_inline)) void combine2(const double *restric
     }
 }
 
-/* point_kinematics' sums at the points gi0 .. gi0 + w - 1 (w = 4 or 1) over the coordinates
+/* point_kinematics' sums at the points gi0 .. gi0 + w - 1 (w = 8, 4 or 1) over the coordinates
  * J(0) .. J(nj - 1) of the axis plan: PX_BLOCK the x axis (S_x and the foreshortening), PA_BLOCK the
  * y or z axis A.  A coordinate outside an axis' plan adds exact zeros to that axis' sums, so the sums
  * are those over every coordinate, in the same order */
@@ -787,7 +786,7 @@ RK_HOT RK_CONTRACT static void point_kinematics(rk_model *m, const double *kn, d
     double *restrict s0 = m->s3, *restrict s1 = s0 + g, *restrict s2 = s1 + g;
     double *restrict d0 = m->sd3, *restrict d1 = d0 + g, *restrict d2 = d1 + g, *restrict hdd = m->hdd;
     double *restrict X = m->X;
-    /* s = x + S eta - 1/2 eta^T H eta, s' = (S - H eta) eta', eta'^T H eta' and X = S_x - H eta: four
+    /* s = x + S eta - 1/2 eta^T H eta, s' = (S - H eta) eta', eta'^T H eta' and X = S_x - H eta: eight
      * points at a time with the sums over the coordinates in vector registers (the order of j kept),
      * each axis over the coordinates that enter it at those points (plan_p; X is zero elsewhere, as
      * the buffers were allocated, and stays so: a modal basis of pure directions has no x entries
@@ -881,12 +880,99 @@ static inline __attribute__((always_inline)) void matvec3(const double *A, const
     for (int i = 0; i < 3; i++) o[i] = A[3 * i] * x[0] + A[3 * i + 1] * x[1] + A[3 * i + 2] * x[2];
 }
 
+/* The sums of the turned inertia over the section rotations theta_g = R_g eta (rotary):
+ * M2 = sum_g w theta theta^T, M2d0 = sum_g w theta' theta^T, and Q_e's share sum_g R_g^T (w_g P^T theta_g).
+ * By the points: theta_g, theta'_g at every point (th3, thd3), then sums over the points; by the rotation
+ * invariants (rotation_invariants): u_ab = C_ab eta, from which M2_ac = eta . u_ca,
+ * M2d0_ac = eta' . u_ac (over the coordinates of the first axis) and Q_e's share sum_ab P_ba u_ab on
+ * the coordinates of axis a */
+static inline __attribute__((always_inline)) void turn_sums_points(rk_model *m, const double *eta, const double *etad,
+                                                                   double *M2, double *M2d0)
+{
+    int n = m->s.n, g = m->s.g;
+    size_t gs = (size_t)g;
+    double *restrict th = m->th3, *restrict thd = m->thd3, *restrict wt = m->wth;
+    const double *restrict w = m->s.weight;
+    for (int a = 0; a < 3; a++)
+        combine2(m->RT + (size_t)a * n * gs, gs, m->plan_R[a], eta, etad, th + a * gs, thd + a * gs);
+    for (int a = 0; a < 3; a++)
+#pragma omp simd
+        for (int gi = 0; gi < g; gi++) wt[a * gs + gi] = w[gi] * th[a * gs + gi];
+    for (int a = 0; a < 3; a++)
+        for (int c = 0; c < 3; c++) {
+            M2[3 * a + c] = dotn(wt + c * gs, th + a * gs, g);
+            M2d0[3 * a + c] = dotn(wt + c * gs, thd + a * gs, g);
+        }
+}
+
+static inline __attribute__((always_inline)) void turn_sums_invariants(rk_model *m, const double *eta,
+                                                                       const double *etad, double *M2, double *M2d0)
+{
+    int n = m->s.n;
+    for (int a = 0; a < 3; a++)
+        for (int c = 0; c < 3; c++) {
+            const double *C = m->Crot[3 * a + c];
+            const int32_t *jc = m->rj[c];
+            int na = m->nrj[a], nk = m->nrj[c];
+            double *u = m->uab + (size_t)(3 * a + c) * n;
+            for (int r = 0; r < na; r++) {
+                double x = 0.0;
+                for (int k = 0; k < nk; k++) x += C[(size_t)r * nk + k] * eta[jc[k]];
+                u[r] = x;
+            }
+        }
+    for (int a = 0; a < 3; a++)
+        for (int c = 0; c < 3; c++) {
+            const double *uca = m->uab + (size_t)(3 * c + a) * n, *uac = m->uab + (size_t)(3 * a + c) * n;
+            double x = 0.0, y = 0.0;
+            for (int r = 0; r < m->nrj[c]; r++) x += eta[m->rj[c][r]] * uca[r];
+            for (int r = 0; r < m->nrj[a]; r++) y += etad[m->rj[a][r]] * uac[r];
+            M2[3 * a + c] = x;
+            M2d0[3 * a + c] = y;
+        }
+}
+
+/* Qe += Q_e's share; after turn_sums_points (its th3 is overwritten with w_g P^T theta_g) */
+static inline __attribute__((always_inline)) void turn_force_points(rk_model *m, const double *P, double *Qe)
+{
+    int n = m->s.n, g = m->s.g;
+    size_t gs = (size_t)g;
+    const double *restrict w = m->s.weight;
+    double *restrict th = m->th3, *restrict t0 = th, *restrict t1 = th + gs, *restrict t2 = th + 2 * gs;
+#pragma omp simd
+    for (int gi = 0; gi < g; gi++) {
+        double a0 = t0[gi], a1 = t1[gi], a2 = t2[gi];
+        t0[gi] = w[gi] * (a0 * P[0] + a1 * P[3] + a2 * P[6]);
+        t1[gi] = w[gi] * (a0 * P[1] + a1 * P[4] + a2 * P[7]);
+        t2[gi] = w[gi] * (a0 * P[2] + a1 * P[5] + a2 * P[8]);
+    }
+    for (int j = 0; j < n; j++) {
+        const double *R0 = m->RT + (size_t)j * gs, *R1 = R0 + (size_t)n * gs, *R2 = R1 + (size_t)n * gs;
+        int lo = m->rlo[j], len = m->rhi[j] - lo;     /* the points where R_j is nonzero */
+        Qe[j] += dot3n_rows(R0 + lo, th + lo, R1 + lo, th + gs + lo, R2 + lo, th + 2 * gs + lo, len, m->rmask[j]);
+    }
+}
+
+/* Qe += Q_e's share; after turn_sums_invariants (its u_ab) */
+static inline __attribute__((always_inline)) void turn_force_invariants(rk_model *m, const double *P, double *Qe)
+{
+    int n = m->s.n;
+    double *qe = m->uab + 9 * (size_t)n;
+    for (int j = 0; j < n; j++) qe[j] = 0.0;
+    for (int a = 0; a < 3; a++)
+        for (int r = 0; r < m->nrj[a]; r++) {
+            const double *u = m->uab + (size_t)(3 * a) * n + r;
+            qe[m->rj[a][r]] += P[a] * u[0] + P[3 + a] * u[n] + P[6 + a] * u[2 * (size_t)n];
+        }
+    for (int j = 0; j < n; j++) Qe[j] += qe[j];
+}
+
 /* rotary inertia of one blade (RotorModel._rotary): adds into M (nc, nc) and Q (nc) */
 RK_HOT RK_CONTRACT static void rotary(rk_model *m, int b, const double *kn, double betad, const double *eta, const double *etad,
                    double *M, double *Q)
 {
     const rk_spec *p = &m->s;
-    int n = p->n, nc = m->nc, nh1 = m->nh1, g = p->g;
+    int n = p->n, nc = m->nc, nh1 = m->nh1;
     const double *J = p->J, *wR = p->wR;
     double W = p->wsum;
     const double *Gh[3];
@@ -937,50 +1023,8 @@ RK_HOT RK_CONTRACT static void rotary(rk_model *m, int b, const double *kn, doub
         for (int j = 0; j < n; j++) { x += eta[j] * wR[a * n + j]; y += etad[j] * wR[a * n + j]; }
         m1[a] = x; m1d[a] = y;
     }
-    size_t gs = (size_t)g;
-    double *restrict th = m->th3, *restrict thd = m->thd3;
-    if (m->rot_inv) {
-        /* u_ab = C_ab eta; with theta_a = R_a eta: M2_ac = sum_g w theta_c theta_a = eta . u_ca and
-         * M2d0_ac = sum_g w theta_c theta'_a = eta' . u_ac (over the coordinates of the first axis) */
-        for (int a = 0; a < 3; a++)
-            for (int c = 0; c < 3; c++) {
-                const double *C = m->Crot[3 * a + c];
-                const int32_t *jc = m->rj[c];
-                int na = m->nrj[a], nk = m->nrj[c];
-                double *u = m->uab + (size_t)(3 * a + c) * n;
-                for (int r = 0; r < na; r++) {
-                    double x = 0.0;
-                    for (int k = 0; k < nk; k++) x += C[(size_t)r * nk + k] * eta[jc[k]];
-                    u[r] = x;
-                }
-            }
-        for (int a = 0; a < 3; a++)
-            for (int c = 0; c < 3; c++) {
-                const double *uca = m->uab + (size_t)(3 * c + a) * n, *uac = m->uab + (size_t)(3 * a + c) * n;
-                double x = 0.0, y = 0.0;
-                for (int r = 0; r < m->nrj[c]; r++) x += eta[m->rj[c][r]] * uca[r];
-                for (int r = 0; r < m->nrj[a]; r++) y += etad[m->rj[a][r]] * uac[r];
-                M2[3 * a + c] = x;
-                M2d0[3 * a + c] = y;
-            }
-    } else {
-    /* section rotations theta_g = R_g eta, theta'_g = R_g eta' over the g points */
-    for (int a = 0; a < 3; a++)
-        combine2(m->RT + (size_t)a * n * gs, gs, m->plan_R[a], eta, etad, th + a * gs, thd + a * gs);
-    {
-        /* M2 = sum_g w theta theta^T, M2d0 = sum_g w theta' theta^T */
-        double *restrict wt = m->wth;
-        const double *restrict w = p->weight;
-        for (int a = 0; a < 3; a++)
-#pragma omp simd
-            for (int gi = 0; gi < g; gi++) wt[a * gs + gi] = w[gi] * th[a * gs + gi];
-        for (int a = 0; a < 3; a++)
-            for (int c = 0; c < 3; c++) {
-                M2[3 * a + c] = dotn(wt + c * gs, th + a * gs, g);
-                M2d0[3 * a + c] = dotn(wt + c * gs, thd + a * gs, g);
-            }
-    }
-    }
+    if (m->rot_inv) turn_sums_invariants(m, eta, etad, M2, M2d0);
+    else turn_sums_points(m, eta, etad, M2, M2d0);
     for (int a = 0; a < 3; a++)
         for (int c = 0; c < 3; c++) M2d[3 * a + c] = M2d0[3 * a + c] + M2d0[3 * c + a];
     double *A = m->A + 9 * b, *Ad = m->Adot + 9 * b, tq[9];
@@ -1003,46 +1047,14 @@ RK_HOT RK_CONTRACT static void rotary(rk_model *m, int b, const double *kn, doub
         }
     for (int i = 0; i < 3; i++)
         for (int j = 0; j < 3; j++) P[3 * i + j] -= 0.5 * (cr[3 * i + j] + cr[3 * j + i]);
-    /* Q_e += sum_g R_g^T (w_g P^T theta_g): from the invariants, sum_ab P_ba (C_ab eta) on the coordinates
-     * of axis a; else w_g P^T theta_g in th (no longer needed after M2), then the sums over the points */
-    if (m->rot_inv) {
-        double *qe = m->uab + 9 * (size_t)n;
-        for (int j = 0; j < n; j++) qe[j] = 0.0;
-        for (int a = 0; a < 3; a++)
-            for (int r = 0; r < m->nrj[a]; r++) {
-                const double *u = m->uab + (size_t)(3 * a) * n + r;
-                qe[m->rj[a][r]] += P[a] * u[0] + P[3 + a] * u[n] + P[6 + a] * u[2 * (size_t)n];
-            }
-        for (int j = 0; j < n; j++) {
-            double x = 0.0;
-            for (int a = 0; a < 3; a++) x += cc[a] * wR[a * n + j];
-            Q[nh1 + j] -= x;
-        }
-        for (int j = 0; j < n; j++) Q[nh1 + j] += qe[j];
-    } else {
-    {
-        const double *restrict w = p->weight;
-        double *restrict t0 = th, *restrict t1 = th + gs, *restrict t2 = th + 2 * gs;
-#pragma omp simd
-        for (int gi = 0; gi < g; gi++) {
-            double a0 = t0[gi], a1 = t1[gi], a2 = t2[gi];
-            t0[gi] = w[gi] * (a0 * P[0] + a1 * P[3] + a2 * P[6]);
-            t1[gi] = w[gi] * (a0 * P[1] + a1 * P[4] + a2 * P[7]);
-            t2[gi] = w[gi] * (a0 * P[2] + a1 * P[5] + a2 * P[8]);
-        }
-    }
     for (int j = 0; j < n; j++) {
         double x = 0.0;
         for (int a = 0; a < 3; a++) x += cc[a] * wR[a * n + j];
         Q[nh1 + j] -= x;
     }
-    for (int j = 0; j < n; j++) {
-        const double *R0 = m->RT + (size_t)j * gs, *R1 = R0 + (size_t)n * gs, *R2 = R1 + (size_t)n * gs;
-        int lo = m->rlo[j], len = m->rhi[j] - lo;     /* the points where R_j is nonzero */
-        Q[nh1 + j] += dot3n_rows(R0 + lo, th + lo, R1 + lo, th + gs + lo, R2 + lo, th + 2 * gs + lo, len,
-                                 m->rmask[j]);
-    }
-    }
+    /* Q_e += sum_g R_g^T (w_g P^T theta_g) */
+    if (m->rot_inv) turn_force_invariants(m, P, Q + nh1);
+    else turn_force_points(m, P, Q + nh1);
     double GA[3][3];
     for (int c = 0; c < nh1; c++) matvec3(A, Gh[c], GA[c]);   /* A symmetric? use A^T G: (G A G^T)_ij = G_i . A G_j */
     for (int i = 0; i < nh1; i++)
