@@ -327,7 +327,8 @@ class GeneralizedAlpha(Integrator):
     the tolerance instead, as Hairer & Wanner's Radau5 accepts with FACCON, let it add up over
     the long runs whose local errors are far below the tolerance: Kane's spin-up).  theta_p is the
     first iteration's contraction of the last step that iterated twice, forgotten whenever the
-    iteration matrix is formed or factorised again, and with the memory; the rule is off for systems
+    iteration matrix is formed or factorised again, and with the memory, and not trusted once the rotor
+    speed has moved by ``FIRST_ITERATE_SPEED_BAND`` from the Jacobian's; the rule is off for systems
     whose forces follow the rates (``forces_follow_rates``: the quasi-steady strip loads, the
     constrained formulation; docs/model.md).  A failure is retried with a
     fresh iteration matrix, then with half the step (at most ``max_halvings`` times in a row); then
@@ -352,6 +353,11 @@ class GeneralizedAlpha(Integrator):
     FIRST_ITERATE_SHARE = 0.02
     #: the contraction trusted for that prediction is at least this
     THETA_FLOOR = 0.01
+    #: and the rule holds only while the rotor speed is within this share of max(|the speed the Jacobian
+    #: was formed at|, rate_scale): as the speed moves away the contraction grows from step to step, and
+    #: the last step's no longer predicts this one's (a torque-driven spin-up: Newton errors up to 0.6 of
+    #: the step's local error where the rule promised 0.02, the tip 0.31 % off a tight run instead of 0.14 %)
+    FIRST_ITERATE_SPEED_BAND = 0.01
 
     def __init__(self, system, rho_inf=0.8, newton_kappa=0.03, max_iter=10, max_halvings=12,
                  max_rejections=20, **options):
@@ -434,7 +440,12 @@ class GeneralizedAlpha(Integrator):
         errors that add up over the steps (a torque-driven spin-up of the 12-element blade at
         rho_inf 0.9: 2.7 % off, the energy balance within 0.2 %).  A speed that is not known (nan:
         a Jacobian set from outside without it) is never stale."""
-        return abs(speed - self._jac_speed) > self.JACOBIAN_SPEED_CHANGE * max(abs(self._jac_speed), self.rate_scale)
+        return self._speed_moved(speed, self.JACOBIAN_SPEED_CHANGE)
+
+    def _speed_moved(self, speed, share):
+        """Whether the rotor speed is more than ``share`` of max(|the Jacobian's speed|, rate_scale) from
+        the speed the Jacobian was formed at (never for a speed not known, nan)."""
+        return abs(speed - self._jac_speed) > share * max(abs(self._jac_speed), self.rate_scale)
 
     #: the iteration matrix is factorised again for a step that differs from its own by more than this
     #: (relative): the equal sub-steps of a communication step, remaining / k, differ in their last bits
@@ -525,6 +536,8 @@ class GeneralizedAlpha(Integrator):
         theta_p, err_p = float(mem.get("theta", math.nan)), float(mem.get("err", math.nan))
         if self.jac is not None and self._jacobian_stale(float(v[0])):
             self.jac = None
+        if self._speed_moved(float(v[0]), self.FIRST_ITERATE_SPEED_BAND):
+            theta_p = math.nan
         for attempt in range(2):
             if self.jac is None or (attempt == 1 and not self._jac_fresh):
                 self._jacobian(t, q, v)

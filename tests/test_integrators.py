@@ -259,3 +259,31 @@ def test_first_iterate_rule_saves_evaluations_not_accuracy(monkeypatch):
         moved = np.max(np.abs(with_rule[k][:, 0] - without[k][:, 0]))
         off = np.max(np.abs(without[k][:, 0] - r))
         assert moved < 0.2 * off, (k, moved / np.max(np.abs(r)), off / np.max(np.abs(r)))
+
+
+def test_first_iterate_rule_not_trusted_as_the_rotor_speeds_up(monkeypatch):
+    """As the rotor speeds up away from the speed its Jacobian was formed at, Newton's contraction grows
+    from step to step and the last step's no longer predicts this one's: in the torque-driven spin-up of
+    the 12-element blade the first iterates the rule accepted carried Newton errors up to 0.6 of the
+    step's local error (it promises 0.02), and the tip ended 0.31 % off a tight run instead of 0.14 %.
+    The rule now holds only within 1 % of the Jacobian's speed: the spin-up with it is the spin-up
+    without it to 5.4e-6 of each output's peak (the lag root moment; 1.7e-3 on the tip before)."""
+    from rotor_fmu.rotor import Inputs
+    from rotor_fmu.scenarios import kane_parameters
+    from rotor_fmu.simulation import Simulator
+
+    keys = ("tip_defl_z", "root_moment_lag", "beta_dot")
+    runs = {}
+    for share in (0.02, 0.0):
+        monkeypatch.setattr(GeneralizedAlpha, "FIRST_ITERATE_SHARE", share)
+        sim = Simulator(kane_parameters("fe", n_elements=12, integrator="generalized-alpha", drive="torque",
+                                        rho_inf=0.9, max_step=2.5e-3))
+        sim.inputs = Inputs(shaft_torque=4.0e5)
+        out = []
+        for _ in range(1200):
+            sim.do_step(0.01)
+            o = sim.outputs()
+            out.append([float(np.ravel(o[k])[0]) for k in keys])
+        runs[share] = np.array(out)
+    moved = np.max(np.abs(runs[0.02] - runs[0.0]), axis=0) / np.max(np.abs(runs[0.0]), axis=0)
+    assert np.all(moved < 5e-5), moved

@@ -2688,9 +2688,13 @@ enum { ST_OK = 0, ST_NEWTON, ST_ERROR, ST_FAIL };
  * max(|that speed|, rate_scale) away from this one (the iteration matrix of a blade formed at rest
  * contracts poorly on the spun-up blade, and the iterates Newton accepts then carry errors that add
  * up); a speed not known (NaN) is never stale */
+static int ga_speed_moved(const rk_ga_config *c, double jac_speed, double speed, double share)
+{
+    return fabs(speed - jac_speed) > share * fmax(fabs(jac_speed), c->rate_scale);
+}
 static int ga_jacobian_stale(const rk_ga_config *c, double jac_speed, double speed)
 {
-    return fabs(speed - jac_speed) > 0.1 * fmax(fabs(jac_speed), c->rate_scale);
+    return ga_speed_moved(c, jac_speed, speed, 0.1);
 }
 
 /* GeneralizedAlpha._step_changed: the iteration matrix is factorised again only for a step that
@@ -2725,6 +2729,8 @@ RK_HOT static int ga_step(ga_ctx *x, double t, double *y, double h, double *err_
     /* the contraction of the iteration matrix on an earlier step and that step's local error */
     double theta_p = mem->scal[S_THETA], err_p = mem->scal[S_ERRP], theta_seen = NAN;
     if (mem->scal[S_JAC] != JAC_NONE && ga_jacobian_stale(c, mem->scal[S_JSPEED], v[0])) mem->scal[S_JAC] = JAC_NONE;
+    /* the first-iterate rule only near the Jacobian's speed (GeneralizedAlpha.FIRST_ITERATE_SPEED_BAND) */
+    if (ga_speed_moved(c, mem->scal[S_JSPEED], v[0], 0.01)) theta_p = NAN;
     for (int attempt = 0; attempt < 2; attempt++) {
         if (mem->scal[S_JAC] == JAC_NONE || (attempt == 1 && mem->scal[S_FRESH] == 0.0)) {
             /* _jacobian */
